@@ -222,6 +222,18 @@ class Stability(_LoopLimitState):
         self._tracker, self._labels = tracker, tuple(labels)
         self._nominal = {k: float(nominal[k]) for k in self._keys}
         self._cache = None
+        # eigenvalue sensitivities at the mean: the predictor of paths that start there
+        self._dlam0 = self._tracked_derivatives(self._one(self._nominal), lam[None, :])[0]
+
+    def _tracked_derivatives(self, p: Batch, lam_t: np.ndarray) -> np.ndarray:
+        """``d lambda / d x`` (N, n, P) of the eigenvalues ``lam_t`` (N, n), in their order."""
+        A = self.loop.assemble(p).A
+        lam, V = np.linalg.eig(A)
+        dA = [d[0] for d in matrix_derivatives(lambda q: (self.loop.assemble(q).A,), p,
+                                               self._keys)]
+        dlam = eigenvalue_derivatives(lam, V, dA)
+        k = np.abs(lam_t[:, :, None] - lam[:, None, :]).argmin(axis=2)
+        return np.take_along_axis(dlam, k[:, :, None], axis=1)
 
     @property
     def component_labels(self) -> tuple[str, ...]:
@@ -246,24 +258,28 @@ class Stability(_LoopLimitState):
             out[finite] = np.linalg.eigvals(A[finite]).real.max(axis=1)
         return out
 
-    def _anchors(self, X: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+    def _anchors(self, X: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...], np.ndarray]:
         """Start of each continuation path: the nominal point, or the nearest point tracked
         before when that is nearer (a warm start; labels are unambiguous along either path
-        whenever the continuation accepts its steps)."""
+        whenever the continuation accepts its steps), and the predicted ``d lambda / d t`` at
+        the start (zero where the start's sensitivities are not known)."""
         assert self._tracker is not None
         x0 = np.array([self._nominal[k] for k in self._keys])
         scale = np.where(x0 != 0, np.abs(x0), 1.0)
         starts = np.broadcast_to(x0, X.shape).copy()
         lam, lab = self._tracker.start_states(len(X))
+        dlam = np.broadcast_to(self._dlam0, (len(X), *self._dlam0.shape)).copy()
         if self._cache is not None:
-            CX, Clam, Clab = self._cache
+            CX, Clam, Clab, Cd = self._cache
             d = np.linalg.norm((X[:, None, :] - CX[None]) / scale, axis=2)  # (N, cache)
             d0 = np.linalg.norm((X - x0) / scale, axis=1)
             near = d.argmin(axis=1)
             use = d[np.arange(len(X)), near] < d0
             starts[use] = CX[near[use]]
             lam[use], lab[use] = Clam[near[use]], Clab[near[use]]
-        return starts, (lam, lab)
+            dlam[use] = Cd[near[use]]
+        velocity = np.einsum("bnp,bp->bn", dlam, X - starts)
+        return starts, (lam, lab), velocity
 
     def evaluate(self, p: Batch) -> np.ndarray:
         return self._track(p)[0]
@@ -293,6 +309,11 @@ class Stability(_LoopLimitState):
                 target = lam_t[rows, k_t]
                 k = np.abs(lam - target[:, None]).argmin(axis=1)
                 grad[finite, c, :] = -dlam[rows, k, :].real
+            if self._cache is not None:  # sensitivities of the cached points, for predictors
+                order = np.abs(lam_t[:, :, None] - lam[:, None, :]).argmin(axis=2)
+                dlam_t = np.take_along_axis(dlam, order[:, :, None], axis=1)
+                m = len(self._cache[0])
+                self._cache = (*self._cache[:3], dlam_t[-m:])
         return out, grad
 
     def _track(self, p: Batch) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -311,7 +332,7 @@ class Stability(_LoopLimitState):
         lab_t = np.zeros((finite.size, n), dtype=int)
         if finite.size:
             Xf = X[finite]
-            starts, state = self._anchors(Xf)
+            starts, state, velocity = self._anchors(Xf)
 
             def matrices_at(idx: np.ndarray, t: np.ndarray) -> np.ndarray:
                 A = np.empty((len(idx), *final.shape[1:]))
@@ -324,11 +345,13 @@ class Stability(_LoopLimitState):
                     A[part] = self.loop.assemble(dict(zip(keys, xt.T, strict=True))).A
                 return A
 
-            re, lam_t, lab_t, solves = self._tracker.track(matrices_at, state)
+            re, lam_t, lab_t, solves = self._tracker.track(matrices_at, state, velocity)
             out[finite] = -re
             self.extra_evaluations += solves - finite.size
             keep = slice(-self.cache_size, None)
-            self._cache = (Xf[keep].copy(), lam_t[keep], lab_t[keep])
+            # without sensitivities a cached point predicts no motion (gradient() adds them)
+            self._cache = (Xf[keep].copy(), lam_t[keep], lab_t[keep],
+                           np.zeros((len(Xf[keep]), n, len(keys)), dtype=complex))
         return out, lam_t, lab_t, finite
 
     def evaluate_system(self, p: Batch) -> np.ndarray:

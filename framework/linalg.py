@@ -164,8 +164,8 @@ class ModeTracker:
         return labels, src, ratio
 
     def track(self, matrices_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
-              start: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray,
-                                                             np.ndarray, int]:
+              start: tuple[np.ndarray, np.ndarray], velocity: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         """Carry eigenvalues along the paths ``A(t)`` and group them by cluster.
 
         Parameters
@@ -176,6 +176,11 @@ class ModeTracker:
         start : (eigenvalues, labels)
             Eigenvalues (N, n) and cluster labels (N, n) at ``t = 0`` (:meth:`start_states`
             for paths that start at the nominal matrix).
+        velocity : ndarray (N, n), optional
+            ``d lambda / d t`` at ``t = 0`` (from eigenvalue sensitivities at the start), the
+            predictor of the first step; without it the first step predicts no motion.  With
+            it the prediction error is of second order in the step, so far fewer steps are
+            rejected.
 
         Returns
         -------
@@ -185,7 +190,8 @@ class ModeTracker:
         """
         lam_prev, lab_prev = (a.copy() for a in start)
         N = len(lam_prev)
-        vel = np.zeros_like(lam_prev)  # d lambda / dt of the last accepted step (predictor)
+        vel = (np.zeros_like(lam_prev) if velocity is None  # d lambda / dt (predictor)
+               else np.array(velocity, dtype=complex))
         t_prev = np.zeros(N)
         step = np.ones(N)
         halvings = np.zeros(N, dtype=int)

@@ -56,7 +56,7 @@ _TABLES = {"4": ("stability", "table4_stability"),
            "6": ("rms_control", "table6_rms_control")}
 
 
-def reproduce_sdof(*, method: str = "sorm", formula: str = "hohenbichler",
+def reproduce_sdof(*, method: str = "sorm", formula: str = "paraboloid",
                    progress: Callable[[str], None] | None = None) -> list[Record]:
     """Tables 3-6 of the SDOF example, every number paired with the published one."""
     ref = sp.reference()["sdof"]
@@ -209,7 +209,7 @@ def _point_records(table: str, controller: str, label: Any, pub: Mapping[str, An
     return recs
 
 
-def reproduce_3dof(*, method: str = "sorm", formula: str = "hohenbichler",
+def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
                    progress: Callable[[str], None] | None = None) -> list[Record]:
     """Tables 8-10 of the three-story building and the nominal claims of section 3.2."""
     from .api import analyze as run

@@ -88,12 +88,23 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
     budget = options.max_iterations if max_iterations is None else max_iterations
     step = options.gradient_step
 
-    def value(u: np.ndarray) -> float:
-        return float(problem.g_u(u[None, :])[0, component])
-
     def grad_at(u: np.ndarray) -> tuple[float, np.ndarray]:
         g, J = problem.gradient_u(u, step=step, components=[component])
         return float(g[0]), J[0]
+
+    # With an exact gradient a value costs as much as value and gradient together (one
+    # evaluation), so every line-search trial is differentiated and the accepted one's gradient
+    # is reused; with finite differences a trial costs one point and only the accepted one is
+    # differentiated.
+    exact = problem.has_exact_gradient
+    trial_grad: np.ndarray | None = None
+
+    def value(u: np.ndarray) -> float:
+        nonlocal trial_grad
+        if exact:
+            gv, trial_grad = grad_at(u)
+            return gv
+        return float(problem.g_u(u[None, :])[0, component])
 
     u, g, grad = np.array(u0, dtype=float), float(g0), np.array(grad0, dtype=float)
     c = 1.0
@@ -141,7 +152,10 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
                                 f"{np.linalg.norm(u):.3g} ({', '.join(why)})")
                 outside = True
                 break
-        g, grad = grad_at(u)
+        if exact and trial_grad is not None:
+            g, grad = gt, trial_grad
+        else:
+            g, grad = grad_at(u)
     else:
         messages.append(f"HL-RF reached {budget} iterations")
 

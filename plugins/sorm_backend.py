@@ -22,7 +22,7 @@ class SORMBackend(FORMBackend):
 
     Parameters
     ----------
-    formula : {"hohenbichler", "breitung", "tvedt"}
+    formula : {"paraboloid", "hohenbichler", "breitung", "tvedt"}
         The formula whose value is the answer; the others are reported in ``approximations``.
     hessian_step : float
         Second-difference step (standard deviations) of the Hessian in u-space.
@@ -34,7 +34,7 @@ class SORMBackend(FORMBackend):
     name = "sorm"
     method = "SORM"
 
-    def __init__(self, *, formula: str = "hohenbichler", hessian_step: float = 1e-3,
+    def __init__(self, *, formula: str = "paraboloid", hessian_step: float = 1e-3,
                  max_iterations: int = 100, tol_residual: float = 1e-6,
                  tol_alignment: float = 1e-4, gradient_step: float = 1e-5,
                  max_components: int | None = None, n_restarts: int = 2,

@@ -1,18 +1,20 @@
 """Second-order corrections: principal curvatures at a design point and the classic formulas.
 
-Breitung (1984), Hohenbichler and Rackwitz (1988) and Tvedt's three-term formula (1990), each
-returned with the reason when it is undefined for the curvatures at hand (SciPy has none of
-them, so they are written here).
+Breitung (1984), Hohenbichler and Rackwitz (1988), Tvedt's three-term formula (1990) and the
+exact probability content of the curvature-fitted paraboloid (Tvedt 1990, the integral his
+three-term formula approximates; PROBAN's SORM), each returned with the reason when it is
+undefined for the curvatures at hand (SciPy has none of them, so they are written here; the
+paraboloid's one-dimensional integral is done by :func:`scipy.integrate.quad`).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
+from scipy import integrate, optimize, stats
 
 __all__ = ["FORMULAS", "curvatures", "sorm_probabilities"]
 
-FORMULAS = ("breitung", "hohenbichler", "tvedt")
+FORMULAS = ("breitung", "hohenbichler", "tvedt", "paraboloid")
 
 
 def curvatures(grad: np.ndarray, hessian: np.ndarray) -> np.ndarray:
@@ -68,7 +70,44 @@ def _tvedt(beta: float, k: np.ndarray) -> tuple[float | None, str]:
     return p, ""
 
 
-_IMPL = {"breitung": _breitung, "hohenbichler": _hohenbichler, "tvedt": _tvedt}
+def _paraboloid(beta: float, k: np.ndarray) -> tuple[float | None, str]:
+    """``P[u_n >= beta + sum(kappa_i u_i^2) / 2]`` for independent standard normal u.
+
+    ``Z = u_n - sum(kappa_i u_i^2) / 2`` has the moment generating function
+    ``M(s) = exp(s^2 / 2) prod(1 + kappa_i s)^(-1/2)``, so by Laplace inversion along
+    ``Re s = c > 0``, ``P[Z >= beta] = (1/pi) int_0^inf Re[M(s) exp(-s beta) / s] dy`` with
+    ``s = c + i y``.  Taking ``c`` at the saddle point of ``M(s) exp(-s beta)`` (near ``beta``,
+    kept inside ``1 + kappa_i c > 0``) makes the integrand carry the size of ``p`` itself, so
+    there is no cancellation however small ``p`` is.
+    """
+    k = k[np.abs(k) > 0]
+    neg = k[k < 0]
+    c_max = float(np.min(-1.0 / neg)) if neg.size else np.inf
+
+    def log_h(c: float) -> float:
+        return 0.5 * c * c - c * beta - 0.5 * float(np.sum(np.log1p(k * c))) - np.log(c)
+
+    # the saddle of log M(s) - s beta - log s on the real axis, bracketed inside (0, c_max)
+    hi = min(c_max * (1 - 1e-9), max(beta, 1.0) + 10.0)
+    c = float(optimize.minimize_scalar(log_h, bounds=(1e-8, hi), method="bounded",
+                                       options={"xatol": 1e-10}).x)
+    scale = log_h(c)
+
+    def integrand(y: float) -> float:
+        z = complex(c, y)
+        logv = 0.5 * z * z - z * beta - 0.5 * np.sum(np.log(1.0 + k * z)) - np.log(z)
+        return float(np.exp(logv - scale).real)
+
+    val, err = integrate.quad(integrand, 0.0, np.inf, limit=400, epsabs=0.0, epsrel=1e-10)
+    p = float(val * np.exp(scale) / np.pi)
+    if not (np.isfinite(p) and 0 < p < 1) or abs(err) > 1e-6 * max(abs(val), 1e-300):
+        return None, (f"paraboloid integral did not converge (value {p:.3g}, error estimate "
+                      f"{err:.2g}) for kappa = {k.round(4).tolist()} (beta = {beta:.4g})")
+    return p, ""
+
+
+_IMPL = {"breitung": _breitung, "hohenbichler": _hohenbichler, "tvedt": _tvedt,
+         "paraboloid": _paraboloid}
 
 
 def sorm_probabilities(beta: float, kappa: np.ndarray) -> tuple[dict[str, float | None],

@@ -120,8 +120,9 @@ def test_sorm_paraboloid_against_quadrature(beta0, kappa):
     assert ap["tvedt"] == pytest.approx(exact, rel=5e-3)
     assert ap["hohenbichler"] == pytest.approx(exact, rel=2e-2)
     assert ap["breitung"] == pytest.approx(exact, rel=4e-2)
-    # the default formula is Hohenbichler's
-    assert res.failure_probability == pytest.approx(ap["hohenbichler"], rel=1e-12)
+    # the exact integral over the fitted paraboloid is the default answer
+    assert ap["paraboloid"] == pytest.approx(exact, rel=1e-6)
+    assert res.failure_probability == pytest.approx(ap["paraboloid"], rel=1e-12)
     assert res.beta == pytest.approx(-stats.norm.ppf(res.failure_probability), rel=1e-9)
 
 
@@ -147,9 +148,12 @@ def test_sorm_breitung_undefined_is_reported_not_raised():
     # saddle of |u| on the surface (see the next test): the searches that would leave it for
     # the true design points are switched off to exercise the refusal.
     res = analyze(_paraboloid(3.0, (-0.5, 0.1, 0.2)), method="sorm", n_probes=0,
-                  n_directions=0)
+                  n_directions=0, formula="hohenbichler")
     ap = res.approximations
-    assert set(ap) == {"form", "breitung", "hohenbichler", "tvedt"}
+    assert set(ap) == {"form", "breitung", "hohenbichler", "tvedt", "paraboloid"}
+    # the paraboloid's exact probability needs no 1 + beta * kappa > 0
+    assert ap["paraboloid"] == pytest.approx(_exact_paraboloid(3.0, (-0.5, 0.1, 0.2)),
+                                             rel=1e-6)
     assert ap["breitung"] is None
     assert ap["hohenbichler"] is None and ap["tvedt"] is None
     assert ap["form"] == pytest.approx(stats.norm.sf(3.0), rel=1e-6)

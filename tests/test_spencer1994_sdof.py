@@ -35,13 +35,22 @@ def test_table3_within_0p2_percent(records, controller, quantity):
 @pytest.mark.parametrize("table", ["4", "5", "6"])
 @pytest.mark.parametrize("controller", sp.SDOF_CONTROLLERS)
 def test_tables_4_to_6_beta_and_p(records, table, controller):
+    # the exact probability of the fitted paraboloid (PROBAN's SORM) gives every printed beta
+    # to 0.1 %, the strongly curved Table 5 lqr case included (Hohenbichler: -3.2 % there)
     beta = _get(records, table, controller, "beta")
     p = _get(records, table, controller, "p")
-    if (table, controller) == ("5", "lqr"):  # strong curvature: acceptance is 5 % in beta
-        assert abs(beta.relative_difference) < 0.05, beta
-        return
-    assert abs(beta.relative_difference) < 0.01, beta
-    assert abs(p.relative_difference) < 0.05, p
+    assert abs(beta.relative_difference) < 1e-3, beta
+    assert abs(p.relative_difference) < 5e-3, p
+
+
+def test_table5_lqr_strong_curvature_formulas():
+    # 1 + beta kappa = 0.67 at the lqr RMS-displacement point: the asymptotic formulas part
+    # ways there, and only the exact paraboloid lands on the paper (and on Monte Carlo, 0.1419)
+    res = robustrel.analyze(sp.sdof_problem("lqr", "rms_displacement"), "sorm", n_probes=0)
+    ap = res.design_points[0].details["sorm"]
+    assert ap["paraboloid"] == pytest.approx(0.1412, rel=2e-3)
+    assert ap["hohenbichler"] == pytest.approx(0.1491, rel=2e-3)
+    assert ap["breitung"] == pytest.approx(0.1341, rel=2e-3)
 
 
 @pytest.mark.parametrize("table", ["4", "5"])
