@@ -46,6 +46,9 @@ class Search:
     messages: list[str] = field(default_factory=list)
     stalled: bool = False
     outside: bool = False
+    abandoned: bool = False
+    #: Hessian of g in u-space at ``u`` once a saddle check has taken it (reused by SORM).
+    hessian: np.ndarray | None = None
 
     @property
     def predicted_beta(self) -> float:
@@ -66,7 +69,8 @@ def _checks(u: np.ndarray, g: float, grad: np.ndarray, g_scale: float) -> tuple[
 def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarray,
                       g0: float, grad0: np.ndarray, g_scale: float,
                       options: SearchOptions, *, max_iterations: int | None = None,
-                      fallback: bool = True) -> Search:
+                      fallback: bool = True, abandon_beyond: float = np.inf,
+                      avoid: list[np.ndarray] | None = None) -> Search:
     """Search the design point of one component starting at ``u0`` (value and gradient known).
 
     Parameters
@@ -84,6 +88,14 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
     fallback : bool
         Whether to run the constrained optimiser when HL-RF does not converge.  Without it the
         returned search holds the last iterate, from which a later call can resume.
+    abandon_beyond : float
+        Stop, before evaluating anything there, when the HL-RF step points beyond this
+        reliability index (the tangent plane at the current iterate puts the design point
+        there); the search is then marked ``abandoned``.  The caller passes the best index
+        found so far plus its window, so that no evaluations go to regions that cannot matter.
+    avoid : list of (q,) arrays, optional
+        Design points already known: a search whose iterate comes within 15 % of one's index
+        of it is converging there and stops (marked ``abandoned``) instead of finding it again.
     """
     budget = options.max_iterations if max_iterations is None else max_iterations
     step = options.gradient_step
@@ -112,7 +124,7 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
     converged = False
     it = 0
     messages: list[str] = []
-    stalled = outside = False
+    stalled = outside = abandoned = False
     for it in range(1, budget + 1):
         ng2 = float(grad @ grad)
         if ng2 == 0 or not np.isfinite(ng2):
@@ -126,6 +138,12 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
             converged = True
             break
         d = ((grad @ u - g) / ng2) * grad - u
+        reach = float(np.linalg.norm(u + d))
+        if reach > abandon_beyond:
+            messages.append(f"abandoned: the tangent plane at |u| = {np.linalg.norm(u):.3g} "
+                            f"puts the design point at beta = {reach:.3g} > {abandon_beyond:.3g}")
+            abandoned = True
+            break
         c = max(c, 2.0 * np.linalg.norm(u) / np.sqrt(ng2) + 10.0)
         merit = 0.5 * u @ u + c * abs(g)
         slope = u @ d + c * np.sign(g) * (grad @ d)
@@ -145,6 +163,14 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
             stalled = True
             break
         u = trial
+        near = [k for k in avoid or ()
+                if np.linalg.norm(u - k) <= 0.15 * max(1.0, float(np.linalg.norm(k)))]
+        if near:
+            messages.append(f"abandoned: rejoins the design point at beta = "
+                            f"{np.linalg.norm(near[0]):.4g}")
+            abandoned = True
+            g, grad = (gt, trial_grad) if exact and trial_grad is not None else grad_at(u)
+            break
         if options.stop_outside_physical:
             ok, why = problem.is_physical(u[None, :])
             if not ok[0]:
@@ -159,10 +185,10 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
     else:
         messages.append(f"HL-RF reached {budget} iterations")
 
-    if converged or not fallback or outside:
+    if converged or not fallback or outside or abandoned:
         residual, alignment = _checks(u, g, grad, g_scale)
         return Search(u, g, grad, it, converged, residual, alignment, "iHL-RF", messages,
-                      stalled, outside)
+                      stalled, outside, abandoned)
 
     # constrained optimiser from the best point seen
     _, ub, gb, gradb = best

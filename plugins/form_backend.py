@@ -10,6 +10,7 @@ formulas.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -26,6 +27,7 @@ from robustrel import (
 from robustrel.errors import AnalysisError, ModelError
 
 from .design_point_search import Search, SearchOptions, find_design_point
+from .sorm_formulas import principal_curvatures
 
 __all__ = ["FORMBackend"]
 
@@ -44,6 +46,36 @@ def _distinct(g0: np.ndarray, J0: np.ndarray) -> list[int]:
         if not same:
             keep.append(j)
     return keep
+
+
+@dataclass(frozen=True)
+class _AxisBatch:
+    """The limit state at ``radius`` along the ``2 q`` coordinate half-axes, evaluated once for
+    both the probe restarts and the directional check (with Jacobians when exact gradients
+    cost no more than values, so that a search started at one of the points needs nothing
+    more)."""
+
+    radius: float
+    points: np.ndarray  # (2q, q)
+    g: np.ndarray  # (2q, m)
+    jacobian: np.ndarray | None  # (2q, m, q)
+
+    @classmethod
+    def evaluate(cls, problem: ReliabilityProblem, radius: float) -> _AxisBatch:
+        q = problem.n_random
+        pts = radius * np.vstack([np.eye(q), -np.eye(q)])
+        if problem.has_exact_gradient:
+            g, J = problem.gradients_u(pts)
+            return cls(radius, pts, g, J)
+        return cls(radius, pts, problem.g_u(pts), None)
+
+    def start(self, problem: ReliabilityProblem, i: int, j: int,
+              step: float) -> tuple[np.ndarray, float, np.ndarray]:
+        """Point ``i`` with component ``j``'s value and gradient there."""
+        if self.jacobian is not None:
+            return self.points[i], float(self.g[i, j]), self.jacobian[i, j]
+        gs, Js = problem.gradient_u(self.points[i], step=step, components=[j])
+        return self.points[i], float(gs[0]), Js[0]
 
 
 class FORMBackend(Backend):
@@ -71,10 +103,10 @@ class FORMBackend(Backend):
     window : float
         Design points farther than ``beta_min + window`` are not pursued (their contribution to
         the series system is below ``Phi(-beta_min - window) / Phi(-beta_min)``).
-    n_directions : int
+    n_directions : int or None
         Directions of the directional check run after the searches (the ``2 q`` coordinate
-        half-axes first, then quasi-random ones), each probed at three radii inside the best
-        design point; 0 switches the check off.
+        half-axes first, then quasi-random ones), each probed at 0.95 times the best design
+        point's index; None: the ``2 q`` half-axes; 0 switches the check off.
     use_nested : bool
         Also search from where the road to the limit state's nested failure modes (for an RMS
         limit state: instability) crosses ``g = 0``; such design points are missed by a search
@@ -82,6 +114,14 @@ class FORMBackend(Backend):
     n_probes : int
         Restarts per solved component from coordinate-axis probes at its design-point radius,
         looking for further local design points of the same component (0: none).
+    saddle_check : bool
+        Take the Hessian at every converged design point within ``window`` of the best (q
+        gradient evaluations with an exact gradient; SORM reuses it) and, where a principal
+        curvature has ``1 + beta kappa <= 0``, the point is a saddle of ``|u|`` on the surface,
+        not a minimum: restart along that curvature's direction (both signs) to reach the
+        design points on either side.
+    hessian_step : float
+        Difference step (standard deviations) of that Hessian.
     """
 
     name = "form"
@@ -93,8 +133,12 @@ class FORMBackend(Backend):
                  tol_alignment: float = 1e-4, gradient_step: float = 1e-5,
                  max_components: int | None = None, n_restarts: int = 2,
                  screening_iterations: int = 10, window: float = 3.0,
-                 n_directions: int = 16, use_nested: bool = True, n_probes: int = 3) -> None:
+                 n_directions: int | None = None, use_nested: bool = True,
+                 n_probes: int = 2, saddle_check: bool = True,
+                 hessian_step: float = 1e-3) -> None:
         self.max_iterations = max_iterations
+        self.saddle_check = saddle_check
+        self.hessian_step = hessian_step
         self.n_probes = n_probes
         self.n_directions = n_directions
         self.use_nested = use_nested
@@ -113,8 +157,8 @@ class FORMBackend(Backend):
         return SearchOptions(max_iterations=self.max_iterations, tol_residual=self.tol_residual,
                              tol_alignment=self.tol_alignment, gradient_step=self.gradient_step)
 
-    def _searches(self, problem: ReliabilityProblem) -> tuple[list[tuple[int, Search]], list[str],
-                                                              dict[str, Any]]:
+    def _searches(self, problem: ReliabilityProblem, *, best: float = np.inf
+                  ) -> tuple[list[tuple[int, Search]], list[str], dict[str, Any]]:
         opts = self._search_options()
         q = problem.n_random
         g0, J0 = problem.gradient_u(np.zeros(q), step=opts.gradient_step)
@@ -132,7 +176,11 @@ class FORMBackend(Backend):
         if self.max_components is not None:
             order = order[: self.max_components]
         labels = problem.component_labels
-        best = np.inf
+
+        def beyond() -> float:
+            """Where a search stops before evaluating: past the window of the best point, and
+            past twice its index (a search may wander out before it comes back)."""
+            return max(best + self.window, 2.0 * best)
 
         def far(j: int, reach: float) -> bool:
             if reach > best + self.window:
@@ -147,7 +195,8 @@ class FORMBackend(Backend):
             if far(j, abs(lin[j])):
                 continue
             s = find_design_point(problem, j, np.zeros(q), g0[j], J0[j], max(abs(g0[j]), 1e-300),
-                                  opts, max_iterations=self.screening_iterations, fallback=False)
+                                  opts, max_iterations=self.screening_iterations, fallback=False,
+                                  abandon_beyond=beyond())
             first[j] = s
             if s.converged:
                 best = min(best, float(np.linalg.norm(s.u)))
@@ -158,15 +207,15 @@ class FORMBackend(Backend):
             if s.converged:
                 out.append((j, s))
                 continue
-            if s.outside:
-                messages.append(f"component {j} ({labels[j]}): not pursued, its "
-                                f"{s.messages[-1]}")
+            if s.outside or s.abandoned:
+                messages.append(f"component {j} ({labels[j]}): not pursued: {s.messages[-1]}")
                 continue
             if far(j, s.predicted_beta):
                 continue
             # phase 2: resume with the full budget, the fallback and restarts
             scale = max(abs(g0[j]), 1e-300)
-            s = find_design_point(problem, j, s.u, s.g, s.grad, scale, opts)
+            s = find_design_point(problem, j, s.u, s.g, s.grad, scale, opts,
+                                  abandon_beyond=beyond())
             starts = np.argsort(-np.abs(J0[j]))[: self.n_restarts]
             for axis in starts if not s.converged else []:
                 u0 = np.zeros(q)
@@ -182,62 +231,123 @@ class FORMBackend(Backend):
                 best = min(best, float(np.linalg.norm(s.u)))
         diag = {"linearised_beta": {problem.component_labels[j]: float(b) for j, b in lin.items()},
                 "g_mean": g0.tolist()}
+        if self.saddle_check:
+            out += self._saddle_restarts(problem, out, g0, opts, messages, diag)
+        directional = self.n_directions is None or self.n_directions > 0
+        betas = [float(np.linalg.norm(s.u)) for _, s in out if s.converged]
+        axes = (_AxisBatch.evaluate(problem, 0.95 * min(betas))
+                if betas and (self.n_probes or directional) else None)
         if self.n_probes:
-            out += self._probe_restarts(problem, out, g0, opts, messages, diag)
+            out += self._probe_restarts(problem, out, g0, opts, messages, diag, axes)
         if self.use_nested:
             out += self._nested_probes(problem, out, g0, opts, messages, diag)
-        if self.n_directions:
-            out += self._directional_check(problem, out, g0, opts, messages, diag)
+        if directional:
+            out += self._directional_check(problem, out, g0, opts, messages, diag, axes)
         return out, messages, diag
+
+    def _hessian(self, problem: ReliabilityProblem, u: np.ndarray, component: int,
+                 grad: np.ndarray) -> np.ndarray:
+        """Second differences of g in u-space, one batched call: with an exact gradient,
+        forward differences of it from the point's own gradient ``grad`` (q points; the O(h)
+        error, ~1e-3 of a curvature, is far below what SORM resolves), otherwise central
+        second differences of g (``1 + 2q + 2q(q-1)`` points)."""
+        q, h = len(u), self.hessian_step
+        E = np.eye(q) * h
+        if problem.has_exact_gradient:
+            _, J = problem.gradients_u(u + E)
+            H = (J[:, component, :] - grad[None, :]).T / h
+            return 0.5 * (H + H.T)
+        pairs = [(i, j) for i in range(q) for j in range(i + 1, q)]
+        pts = [u, *(u + E), *(u - E)]
+        for i, j in pairs:
+            pts += [u + E[i] + E[j], u + E[i] - E[j], u - E[i] + E[j], u - E[i] - E[j]]
+        G = problem.g_u(np.array(pts))[:, component]
+        g0, gp, gm = G[0], G[1:q + 1], G[q + 1:2 * q + 1]
+        H = np.diag((gp - 2 * g0 + gm) / h ** 2)
+        cross = G[2 * q + 1:].reshape(-1, 4)
+        for (i, j), (a, b, c, d) in zip(pairs, cross, strict=True):
+            H[i, j] = H[j, i] = (a - b - c + d) / (4 * h * h)
+        return H
+
+    def _saddle_restarts(self, problem: ReliabilityProblem, found: list[tuple[int, Search]],
+                         g0: np.ndarray, opts: SearchOptions, messages: list[str],
+                         diag: dict[str, Any]) -> list[tuple[int, Search]]:
+        """Searches from either side of every converged point that is a saddle of ``|u|`` on
+        its surface (see ``saddle_check``); each point's Hessian is kept on its search."""
+        converged = [(j, s) for j, s in found if s.converged]
+        if not converged:
+            return []
+        best = min(float(np.linalg.norm(s.u)) for _, s in converged)
+        extra: list[tuple[int, Search]] = []
+        report = []
+        for j, s in converged:
+            beta = float(np.linalg.norm(s.u))
+            if beta > best + self.window or beta == 0 or not np.all(np.isfinite(s.grad)):
+                continue
+            if s.hessian is None:
+                s.hessian = self._hessian(problem, s.u, j, s.grad)
+            kappa, dirs = principal_curvatures(s.grad, s.hessian)
+            for k, d in zip(kappa, dirs, strict=True):
+                if 1.0 + beta * k > 0:
+                    continue
+                for sign in (1.0, -1.0):
+                    start = s.u + sign * beta * d
+                    gs, Js = problem.gradient_u(start, step=opts.gradient_step, components=[j])
+                    s2 = find_design_point(problem, j, start, gs[0], Js[0],
+                                           max(abs(g0[j]), 1e-300), opts)
+                    new = s2.converged and not any(_same_point(s2.u, o.u)
+                                                   for _, o in found + extra)
+                    report.append({"component": j, "saddle_beta": beta, "kappa": float(k),
+                                   "beta": float(np.linalg.norm(s2.u)),
+                                   "converged": s2.converged, "new": bool(new)})
+                    if new:
+                        extra.append((j, s2))
+        diag["saddle_restarts"] = report
+        if extra:
+            messages.append("restarts from saddle points of |u| found design points: beta = "
+                            + ", ".join(f"{np.linalg.norm(s.u):.4g} (component {j})"
+                                        for j, s in extra))
+        return extra
 
     def _probe_restarts(self, problem: ReliabilityProblem, found: list[tuple[int, Search]],
                         g0: np.ndarray, opts: SearchOptions, messages: list[str],
-                        diag: dict[str, Any]) -> list[tuple[int, Search]]:
+                        diag: dict[str, Any], axes_batch: _AxisBatch | None = None
+                        ) -> list[tuple[int, Search]]:
         """Further design points of the components already solved (several local minima of
         ``|u|`` on one surface: one mode destabilised in two different ways).
 
         For each component with a design point within ``window`` of the best, the component is
-        evaluated, in one batch, at 1.5 times its design-point radius along every coordinate
-        half-axis; along the failing half-axes the crossing of ``g = 0`` is located by a batched
-        bisection, and searches start from the ``n_probes`` nearest crossings that do not point
-        towards a design point already known (angle above 30 degrees).  Ranking by crossing
-        radius rather than by value is what keeps a flat failure value (an RMS limit state on
-        the unstable side) from choosing the probes.  A converged point within ``window`` that
-        is new is kept.
+        evaluated, in one batch, at 0.95 times its design-point radius (for the best component:
+        the batch the directional check uses too) along every coordinate half-axis
+        that does not point towards a design point already known (angle above 30 degrees), and
+        searches start from the ``n_probes`` lowest values.  A search that comes near a known
+        design point stops there (it would find it again); a converged point within ``window``
+        that is new is kept.
         """
         converged = [(j, s) for j, s in found if s.converged]
         if not converged or self.n_probes < 1:
             return []
         best = min(float(np.linalg.norm(s.u)) for _, s in converged)
-        q = problem.n_random
         extra: list[tuple[int, Search]] = []
         report = []
         for j in dict.fromkeys(j for j, s in converged
                                if np.linalg.norm(s.u) <= best + self.window):
             known = [s.u for jj, s in converged if jj == j]
             radius = min(float(np.linalg.norm(c)) for c in known)
-            axes = np.vstack([np.eye(q), -np.eye(q)])
+            batch = (axes_batch if axes_batch is not None
+                     and abs(axes_batch.radius - 0.95 * radius) <= 1e-9 * radius
+                     else _AxisBatch.evaluate(problem, 0.95 * radius))
             dirs = np.array([c / np.linalg.norm(c) for c in known])
-            fresh = np.flatnonzero((axes @ dirs.T).max(axis=1) < np.cos(np.deg2rad(30.0)))
-            G = problem.g_u(np.vstack([radius * axes[fresh], 1.5 * radius * axes[fresh]]))[:, j]
-            # (a) the lowest values at the design-point radius
-            starts = [radius * axes[i] for i in fresh[np.argsort(G[: fresh.size])]]
-            starts = starts[: self.n_probes]
-            # (b) the nearest crossings of g = 0 along the half-axes failing at 1.5 times it
-            fail = fresh[G[fresh.size:] <= 0]
-            lo, hi = np.zeros(len(fail)), np.full(len(fail), 1.5 * radius)
-            for _ in range(10 if fail.size else 0):  # batched bisection
-                mid = 0.5 * (lo + hi)
-                safe = problem.g_u(mid[:, None] * axes[fail])[:, j] > 0
-                lo, hi = np.where(safe, mid, lo), np.where(safe, hi, mid)
-            for k in np.argsort(hi)[: self.n_probes]:
-                if fail[k] not in fresh[np.argsort(G[: fresh.size])][: self.n_probes]:
-                    starts.append(hi[k] * axes[fail[k]])
+            unit = batch.points / batch.radius
+            fresh = np.flatnonzero((unit @ dirs.T).max(axis=1) < np.cos(np.deg2rad(30.0)))
+            # the lowest values near the design-point radius along the other half-axes
+            chosen = fresh[np.argsort(batch.g[fresh, j])][: self.n_probes]
             scale = max(abs(g0[j]), 1e-300)
-            for start in starts:
-                gs, Js = problem.gradient_u(start, step=opts.gradient_step, components=[j])
-                s = find_design_point(problem, j, start, gs[0], Js[0], scale, opts,
-                                      max_iterations=self.max_iterations, fallback=False)
+            for i in chosen:
+                start, g_start, J_start = batch.start(problem, int(i), j, opts.gradient_step)
+                s = find_design_point(problem, j, start, g_start, J_start, scale, opts,
+                                      max_iterations=self.max_iterations, fallback=False,
+                                      avoid=known)
                 b = float(np.linalg.norm(s.u))
                 new = s.converged and b <= best + self.window and not any(
                     _same_point(s.u, c) for c in known)
@@ -261,19 +371,31 @@ class FORMBackend(Backend):
         inner = problem.nested()
         if inner is None or g0.min() <= 0:
             return []
-        inner_searches, _, _ = type(self)(**{**self.get_options(), "use_nested": False,
-                                             "n_directions": 0})._searches(inner)
-        probes = [s.u for _, s in inner_searches if s.converged and not s.outside]
         best = min((float(np.linalg.norm(s.u)) for _, s in found if s.converged), default=np.inf)
+        # the inner search only needs the nested design points that can lie within the window
+        # of this limit state's best point, and none of its own safety nets
+        inner_searches, _, _ = type(self)(**{**self.get_options(), "use_nested": False,
+                                             "n_directions": 0, "n_probes": 0,
+                                             "saddle_check": False}
+                                          )._searches(inner, best=best)
+        probes = [s.u for _, s in inner_searches if s.converged and not s.outside]
+        known = [s.u / np.linalg.norm(s.u) for _, s in found
+                 if s.converged and np.linalg.norm(s.u) > 0]
         extra: list[tuple[int, Search]] = []
         report = []
         for up in probes:
+            direction = up / np.linalg.norm(up)
+            if any(direction @ k > np.cos(np.deg2rad(30.0)) for k in known):
+                # the road to this nested point runs through a design point already known
+                report.append({"probe_beta": float(np.linalg.norm(up)), "skipped":
+                               "within 30 degrees of a design point found"})
+                continue
             gp = problem.g_u(up[None, :])[0]
             j = int(gp.argmin())
             if gp[j] > 0:
                 continue
             lo, hi = 0.0, 1.0  # g_j(lo * up) > 0 >= g_j(hi * up)
-            for _ in range(12):
+            for _ in range(6):  # the crossing to 1.6 % of |u_p|: a start, not a result
                 mid = 0.5 * (lo + hi)
                 if problem.g_u((mid * up)[None, :])[0, j] > 0:
                     lo = mid
@@ -283,11 +405,17 @@ class FORMBackend(Backend):
             if np.linalg.norm(start) > best + self.window:
                 continue
             gs, Js = problem.gradient_u(start, step=opts.gradient_step, components=[j])
-            s = find_design_point(problem, j, start, gs[0], Js[0], max(abs(g0[j]), 1e-300), opts)
+            s = find_design_point(problem, j, start, gs[0], Js[0], max(abs(g0[j]), 1e-300), opts,
+                                  avoid=[o.u for jj, o in found if jj == j and o.converged])
+            if s.abandoned:
+                report.append({"probe_beta": float(np.linalg.norm(up)), "skipped":
+                               s.messages[-1]})
+                continue
             report.append({"probe_beta": float(np.linalg.norm(up)), "start": start.tolist(),
                            "beta": float(np.linalg.norm(s.u)), "converged": s.converged})
             extra.append((j, s))
         diag["nested_probes"] = report
+        report = [r for r in report if "beta" in r]
         if report:
             messages.append(
                 f"searched from {len(report)} crossing(s) towards the nested failure modes "
@@ -297,12 +425,13 @@ class FORMBackend(Backend):
 
     def _directional_check(self, problem: ReliabilityProblem, found: list[tuple[int, Search]],
                            g0: np.ndarray, opts: SearchOptions, messages: list[str],
-                           diag: dict[str, Any]) -> list[tuple[int, Search]]:
+                           diag: dict[str, Any], axes_batch: _AxisBatch | None = None
+                           ) -> list[tuple[int, Search]]:
         """Look for failure closer to the mean than the best design point found.
 
-        The limit state is evaluated, in one batch, at ``0.5, 0.75, 0.95`` times the best
-        reliability index along the coordinate axes (both signs) and along quasi-random
-        directions.  A failing point there proves that a nearer design point exists; a search is
+        The limit state is evaluated, in one batch, at 0.95 times the best reliability index
+        along the coordinate axes (both signs) and along quasi-random directions.  A failing
+        point there proves that a nearer design point exists; a search is
         started from it for the component that fails.
         """
         q = problem.n_random
@@ -310,32 +439,49 @@ class FORMBackend(Backend):
         if not betas or g0.min() <= 0:
             return []
         best = min(betas)
-        n_extra = max(0, self.n_directions - 2 * q)
+        n_dirs = 2 * q if self.n_directions is None else self.n_directions
+        n_extra = max(0, n_dirs - 2 * q)
         dirs = [np.eye(q), -np.eye(q)]
         if n_extra:
             m = max(1, int(np.ceil(np.log2(n_extra))))
             z = stats.qmc.Sobol(q, scramble=True, seed=0).random_base2(m)[:n_extra]
             d = stats.norm.ppf(np.clip(z, 1e-12, 1 - 1e-12))
             dirs.append(d / np.linalg.norm(d, axis=1, keepdims=True))
-        D = np.vstack(dirs)[: self.n_directions]
-        radii = best * np.array([0.5, 0.75, 0.95])
-        pts = (radii[:, None, None] * D[None]).reshape(-1, q)
+        D = np.vstack(dirs)[: n_dirs]
+        radius = 0.95 * best
+        pts = radius * D
+        reuse = (axes_batch is not None and abs(axes_batch.radius - radius) <= 1e-9 * radius
+                 and n_dirs >= 2 * q)
+        G = np.full((len(pts), problem.n_components), np.inf)
+        if reuse:  # the half-axes were evaluated for the probes already
+            G[: 2 * q] = axes_batch.g
+            rest = np.arange(2 * q, len(pts))
+        else:
+            rest = np.arange(len(pts))
         # the series value needs no component bookkeeping (for a stability limit state: no
         # mode tracking); components are identified only where something fails
-        fail = np.flatnonzero(problem.system_g_u(pts) <= 0)
-        diag["directional_check"] = {"points": len(pts), "radius": radii.tolist(),
+        if rest.size:
+            G[rest, 0] = problem.system_g_u(pts[rest])
+            bad = rest[G[rest, 0] <= 0]
+            if bad.size:
+                G[bad] = problem.g_u(pts[bad])
+        fail = np.flatnonzero(G.min(axis=1) <= 0)
+        diag["directional_check"] = {"points": len(pts), "radius": [radius],
                                      "failing": int(fail.size)}
         extra: list[tuple[int, Search]] = []
         tried: set[int] = set()
-        G = problem.g_u(pts[fail]) if fail.size else np.zeros((0, problem.n_components))
-        failing = dict(zip(fail.tolist(), G, strict=True))
-        for i in fail[np.argsort(np.linalg.norm(pts[fail], axis=1))]:
-            j = int(failing[int(i)].argmin())
+        for i in fail:
+            j = int(G[i].argmin())
             if j in tried:
                 continue
             tried.add(j)
-            gs, Js = problem.gradient_u(pts[i], step=opts.gradient_step, components=[j])
-            s = find_design_point(problem, j, pts[i], gs[0], Js[0], max(abs(g0[j]), 1e-300), opts)
+            if reuse and i < 2 * q:
+                start, g_s, J_s = axes_batch.start(problem, int(i), j, opts.gradient_step)
+            else:
+                gs, Js = problem.gradient_u(pts[i], step=opts.gradient_step, components=[j])
+                start, g_s, J_s = pts[i], float(gs[0]), Js[0]
+            s = find_design_point(problem, j, start, g_s, J_s, max(abs(g0[j]), 1e-300), opts,
+                                  avoid=[o.u for jj, o in found if jj == j and o.converged])
             messages.append(
                 f"directional check: the limit state fails at |u| = {np.linalg.norm(pts[i]):.3g} "
                 f"< beta = {best:.4g} for component {j} ({problem.component_labels[j]}); searched "
@@ -374,7 +520,9 @@ class FORMBackend(Backend):
                 label=label, probability=float(stats.norm.sf(beta)), residual=s.residual,
                 alignment=s.alignment, converged=s.converged, physical=bool(ok[0]),
                 details={"iterations": s.iterations, "search": s.method,
-                         "gradient": s.grad.tolist(), **problem.describe(s.u, j)},
+                         "gradient": s.grad.tolist(),
+                         **({"hessian": s.hessian.tolist()} if s.hessian is not None else {}),
+                         **problem.describe(s.u, j)},
             ))
         points.sort(key=lambda p: p.beta)
         return points, messages

@@ -39,34 +39,15 @@ class SORMBackend(FORMBackend):
                  tol_alignment: float = 1e-4, gradient_step: float = 1e-5,
                  max_components: int | None = None, n_restarts: int = 2,
                  screening_iterations: int = 10, window: float = 3.0,
-                 n_directions: int = 16, use_nested: bool = True, n_probes: int = 3) -> None:
+                 n_directions: int | None = None, use_nested: bool = True,
+                 n_probes: int = 2, saddle_check: bool = True) -> None:
         super().__init__(max_iterations=max_iterations, tol_residual=tol_residual,
                          tol_alignment=tol_alignment, gradient_step=gradient_step,
                          max_components=max_components, n_restarts=n_restarts,
                          screening_iterations=screening_iterations, window=window,
-                         n_directions=n_directions, use_nested=use_nested, n_probes=n_probes)
+                         n_directions=n_directions, use_nested=use_nested, n_probes=n_probes,
+                         saddle_check=saddle_check, hessian_step=hessian_step)
         self.formula = formula
-        self.hessian_step = hessian_step
-
-    def _hessian(self, problem: ReliabilityProblem, u: np.ndarray, component: int) -> np.ndarray:
-        """Central second differences of g in u-space, one batched call."""
-        q, h = len(u), self.hessian_step
-        E = np.eye(q) * h
-        if problem.has_exact_gradient:  # central differences of the exact gradient, one batch
-            _, J = problem.gradients_u(np.vstack([u + E, u - E]))
-            H = (J[:q, component, :] - J[q:, component, :]).T / (2 * h)
-            return 0.5 * (H + H.T)
-        pairs = [(i, j) for i in range(q) for j in range(i + 1, q)]
-        pts = [u, *(u + E), *(u - E)]
-        for i, j in pairs:
-            pts += [u + E[i] + E[j], u + E[i] - E[j], u - E[i] + E[j], u - E[i] - E[j]]
-        G = problem.g_u(np.array(pts))[:, component]
-        g0, gp, gm = G[0], G[1:q + 1], G[q + 1:2 * q + 1]
-        H = np.diag((gp - 2 * g0 + gm) / h ** 2)
-        cross = G[2 * q + 1:].reshape(-1, 4)
-        for (i, j), (a, b, c, d) in zip(pairs, cross, strict=True):
-            H[i, j] = H[j, i] = (a - b - c + d) / (4 * h * h)
-        return H
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         if self.formula not in FORMULAS:
@@ -85,7 +66,8 @@ class SORMBackend(FORMBackend):
                 new_points.append(p)
                 continue
             grad = np.asarray(p.details["gradient"])
-            H = self._hessian(problem, p.u, p.component)
+            H = (np.asarray(p.details["hessian"]) if "hessian" in p.details
+                 else self._hessian(problem, p.u, p.component, grad))
             kappa = curvatures(grad, H)
             nearer = [o for o in points if o.component == p.component and o.beta < p.beta]
             if p.beta > 0 and np.any(1.0 + p.beta * kappa <= 0) and nearer:

@@ -12,9 +12,22 @@ from __future__ import annotations
 import numpy as np
 from scipy import integrate, optimize, stats
 
-__all__ = ["FORMULAS", "curvatures", "sorm_probabilities"]
+__all__ = ["FORMULAS", "curvatures", "principal_curvatures", "sorm_probabilities"]
 
 FORMULAS = ("breitung", "hohenbichler", "tvedt", "paraboloid")
+
+
+def principal_curvatures(grad: np.ndarray, hessian: np.ndarray) -> tuple[np.ndarray,
+                                                                          np.ndarray]:
+    """Principal curvatures (q-1,) of ``g = 0`` at a design point (as :func:`curvatures`) and
+    their directions, unit vectors in u-space (q-1, q) tangent to the surface."""
+    q = len(grad)
+    alpha = -grad / np.linalg.norm(grad)
+    Q, _ = np.linalg.qr(np.column_stack([alpha, np.eye(q)]))
+    T = Q[:, 1:q]  # orthonormal tangent basis
+    Ht = T.T @ (0.5 * (hessian + hessian.T)) @ T / np.linalg.norm(grad)
+    kappa, W = np.linalg.eigh(Ht)
+    return kappa, (T @ W).T
 
 
 def curvatures(grad: np.ndarray, hessian: np.ndarray) -> np.ndarray:
@@ -26,14 +39,7 @@ def curvatures(grad: np.ndarray, hessian: np.ndarray) -> np.ndarray:
     grad : (q,) gradient of g in u-space at the design point.
     hessian : (q, q) Hessian of g in u-space there.
     """
-    q = len(grad)
-    norm = np.linalg.norm(grad)
-    alpha = -grad / norm
-    basis = np.column_stack([alpha, np.eye(q)])
-    Q, _ = np.linalg.qr(basis)
-    T = Q[:, 1:q]  # orthonormal tangent basis
-    Ht = T.T @ (0.5 * (hessian + hessian.T)) @ T / norm
-    return np.linalg.eigvalsh(Ht)
+    return principal_curvatures(grad, hessian)[0]
 
 
 def _breitung(beta: float, k: np.ndarray) -> tuple[float | None, str]:

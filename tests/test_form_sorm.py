@@ -148,7 +148,7 @@ def test_sorm_breitung_undefined_is_reported_not_raised():
     # saddle of |u| on the surface (see the next test): the searches that would leave it for
     # the true design points are switched off to exercise the refusal.
     res = analyze(_paraboloid(3.0, (-0.5, 0.1, 0.2)), method="sorm", n_probes=0,
-                  n_directions=0, formula="hohenbichler")
+                  n_directions=0, saddle_check=False, formula="hohenbichler")
     ap = res.approximations
     assert set(ap) == {"form", "breitung", "hohenbichler", "tvedt", "paraboloid"}
     # the paraboloid's exact probability needs no 1 + beta * kappa > 0
