@@ -193,11 +193,22 @@ def _truncnorm_parts(dist: Any) -> tuple[float, float, float, float]:
     return float(a), float(b), float(loc), float(scale)
 
 
+def _norm_parts(dist: Any) -> tuple[float, float]:
+    """(loc, scale) of a frozen scipy norm, read from its arguments (``dist.mean()`` and
+    ``dist.std()`` cost tens of microseconds a call, on the hot path of every search)."""
+    args = list(dist.args) + [None] * 2
+    kw = dist.kwds
+    loc = kw.get("loc", args[0] if args[0] is not None else 0.0)
+    scale = kw.get("scale", args[1] if args[1] is not None else 1.0)
+    return float(loc), float(scale)
+
+
 def _z_to_x(dist: Any, z: np.ndarray) -> np.ndarray:
     """Marginal inverse transform with tail accuracy on both sides."""
     name = getattr(dist.dist, "name", "")
     if name == "norm":
-        return dist.mean() + dist.std() * z
+        loc, scale = _norm_parts(dist)
+        return loc + scale * z
     if name == "truncnorm":  # scipy's truncnorm.isf saturates: mirror the upper tail onto ppf
         a, b, loc, scale = _truncnorm_parts(dist)
         upper = z > 0
@@ -215,7 +226,8 @@ def _z_to_x(dist: Any, z: np.ndarray) -> np.ndarray:
 def _x_to_z(dist: Any, x: np.ndarray) -> np.ndarray:
     name = getattr(dist.dist, "name", "")
     if name == "norm":
-        return (x - dist.mean()) / dist.std()
+        loc, scale = _norm_parts(dist)
+        return (x - loc) / scale
     if name == "truncnorm":
         a, b, loc, scale = _truncnorm_parts(dist)
         s = (x - loc) / scale
@@ -401,9 +413,12 @@ class ParameterSpace:
         j = 0
         for i, p in enumerate(self.parameters):
             if p.is_random:
-                pdf = p.distribution.pdf(x[:, i])
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    dxdz[:, i, j] = np.where(pdf > 0, stats.norm.pdf(z[:, j]) / pdf, 0.0)
+                if getattr(p.distribution.dist, "name", "") == "norm":
+                    dxdz[:, i, j] = _norm_parts(p.distribution)[1]
+                else:
+                    pdf = p.distribution.pdf(x[:, i])
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        dxdz[:, i, j] = np.where(pdf > 0, stats.norm.pdf(z[:, j]) / pdf, 0.0)
                 j += 1
         if self._cholesky is not None:
             dxdz = dxdz @ self._cholesky

@@ -29,17 +29,28 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
                        ) -> list[tuple[np.ndarray, ...]]:
     """Central differences of the arrays returned by ``build(p)`` for each parameter in ``names``.
 
-    The step of parameter ``k`` is ``rel_step * max(|p_k|, 1e-3)`` per sample.
+    The step of parameter ``k`` is ``rel_step * max(|p_k|, 1e-3)`` per sample.  ``build`` must
+    act sample by sample (as a closed-loop assembly does): all ``2 len(names)`` perturbed copies
+    of the batch go through it in one call.
     """
+    base = {k: np.asarray(v, dtype=float) for k, v in p.items()}
+    N = len(next(iter(base.values())))
+    P = len(names)
+    if P == 0:
+        return []
+    steps = {n: rel_step * np.maximum(np.abs(base[n]), 1e-3) for n in names}
+    # copies ordered (parameter k, sign +/-, sample): 2 P N samples
+    big = {k: np.tile(np.broadcast_to(v, (N,)), 2 * P) for k, v in base.items()}
+    for k, n in enumerate(names):
+        big[n][2 * k * N:(2 * k + 1) * N] += steps[n]
+        big[n][(2 * k + 1) * N:(2 * k + 2) * N] -= steps[n]
+    arrays = build(big)
     out = []
-    for name in names:
-        base = np.asarray(p[name], dtype=float)
-        h = rel_step * np.maximum(np.abs(base), 1e-3)
-        plus = {**p, name: base + h}
-        minus = {**p, name: base - h}
-        fp, fm = build(plus), build(minus)
-        out.append(tuple((a - b) / (2 * h).reshape((-1,) + (1,) * (a.ndim - 1))
-                         for a, b in zip(fp, fm, strict=True)))
+    for k, n in enumerate(names):
+        h2 = (2 * steps[n])
+        out.append(tuple(
+            (a[2 * k * N:(2 * k + 1) * N] - a[(2 * k + 1) * N:(2 * k + 2) * N])
+            / h2.reshape((-1,) + (1,) * (a.ndim - 1)) for a in arrays))
     return out
 
 
