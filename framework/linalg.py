@@ -109,17 +109,12 @@ class ModeTracker:
     max_move : float
         Largest accepted move of an eigenvalue in one step, relative to its separation from the
         other clusters.
-    max_ambiguity : float
-        A step whose eigenvalues moved farther is still accepted when every one of them lies
-        within this fraction of its distance to the nearest *predicted* eigenvalue of another
-        cluster (with the sensitivity predictor, large coherent moves match unambiguously).
     max_halvings : int
         Smallest step is ``2**-max_halvings``; a step that small is accepted as it is.
     """
 
     def __init__(self, A0: np.ndarray, *, cluster_tolerance: float = 0.05,
-                 max_move: float = 0.4, max_ambiguity: float = 0.2,
-                 max_halvings: int = 10) -> None:
+                 max_move: float = 0.4, max_halvings: int = 10) -> None:
         lam0 = np.linalg.eigvals(np.asarray(A0, dtype=float))
         self.eigenvalues = lam0
         self.clusters = _clusters(lam0, cluster_tolerance)
@@ -128,7 +123,6 @@ class ModeTracker:
         for c, members in enumerate(self.clusters):
             self._label0[members] = c
         self.max_move = max_move
-        self.max_ambiguity = max_ambiguity
         self.max_halvings = max_halvings
 
     @property
@@ -145,20 +139,16 @@ class ModeTracker:
     def _match(prev: np.ndarray, lab_prev: np.ndarray, new: np.ndarray,
                pred: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Labels of the new eigenvalues (N, n), the index of the previous eigenvalue each one
-        continues, the largest distance from its predicted position relative to the previous
-        eigenvalue's separation from the other clusters, and the largest *ambiguity*: that
-        distance relative to the distance to the nearest prediction of another cluster."""
+        continues, and the largest distance from its predicted position relative to the
+        previous eigenvalue's separation from the other clusters."""
         N, n = prev.shape
         D = np.abs(new[:, :, None] - pred[:, None, :])  # (N, new i, prev j)
         other = lab_prev[:, :, None] != lab_prev[:, None, :]
         P = np.abs(prev[:, :, None] - prev[:, None, :])
         sep = np.where(other, P, np.inf).min(axis=2)  # (N, prev j)
-        # distance of each new eigenvalue to the nearest prediction of each source's rivals
-        rival = np.where(other[:, None, :, :], D[:, :, None, :], np.inf).min(axis=3)  # (N,i,j)
         labels = np.empty((N, n), dtype=int)
         src = np.empty((N, n), dtype=int)
         ratio = np.zeros(N)
-        ambiguity = np.zeros(N)
         rows = np.arange(N)
         Dk = D.copy()
         for _ in range(n):
@@ -168,13 +158,10 @@ class ModeTracker:
             src[rows, i] = j
             with np.errstate(divide="ignore", invalid="ignore"):
                 r = np.where(np.isfinite(sep[rows, j]), D[rows, i, j] / sep[rows, j], 0.0)
-                a = np.where(np.isfinite(rival[rows, i, j]),
-                             D[rows, i, j] / rival[rows, i, j], 0.0)
             ratio = np.maximum(ratio, r)
-            ambiguity = np.maximum(ambiguity, np.nan_to_num(a, nan=np.inf))
             Dk[rows, i, :] = np.inf
             Dk[rows, :, j] = np.inf
-        return labels, src, ratio, ambiguity
+        return labels, src, ratio
 
     def track(self, matrices_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
               start: tuple[np.ndarray, np.ndarray], velocity: np.ndarray | None = None
@@ -216,10 +203,8 @@ class ModeTracker:
             solves += len(active)
             dt = t_try - t_prev[active]
             pred = lam_prev[active] + vel[active] * dt[:, None]
-            labels, src, ratio, ambiguity = self._match(lam_prev[active], lab_prev[active],
-                                                        lam, pred)
-            ok = ((ratio <= self.max_move) | (ambiguity <= self.max_ambiguity)
-                  | (halvings[active] >= self.max_halvings))
+            labels, src, ratio = self._match(lam_prev[active], lab_prev[active], lam, pred)
+            ok = (ratio <= self.max_move) | (halvings[active] >= self.max_halvings)
             acc = active[ok]
             rows = np.arange(ok.sum())[:, None]
             before = lam_prev[acc][rows, src[ok]]

@@ -84,8 +84,17 @@ def _paraboloid(beta: float, k: np.ndarray) -> tuple[float | None, str]:
     ``Re s = c > 0``, ``P[Z >= beta] = (1/pi) int_0^inf Re[M(s) exp(-s beta) / s] dy`` with
     ``s = c + i y``.  Taking ``c`` at the saddle point of ``M(s) exp(-s beta)`` (near ``beta``,
     kept inside ``1 + kappa_i c > 0``) makes the integrand carry the size of ``p`` itself, so
-    there is no cancellation however small ``p`` is.
+    there is no cancellation however small ``p`` is.  Refused, as the asymptotic formulas are,
+    where ``1 + beta kappa_i <= 0``.
     """
+    f = 1.0 + beta * k
+    if np.any(f <= 0):
+        # not a minimum of |u| on the surface: the paraboloid's integral exists, but the point
+        # is a saddle (or a kink of the limit state), around which no second-order expansion
+        # describes the failure domain
+        return None, (f"paraboloid refused: 1 + beta*kappa <= 0 for kappa = "
+                      f"{k[f <= 0].round(4).tolist()} (beta = {beta:.4g}), so the point is not "
+                      "a minimum of the distance on the surface")
     k = k[np.abs(k) > 0]
     neg = k[k < 0]
     c_max = float(np.min(-1.0 / neg)) if neg.size else np.inf

@@ -151,9 +151,9 @@ def test_sorm_breitung_undefined_is_reported_not_raised():
                   n_directions=0, saddle_check=False, formula="hohenbichler")
     ap = res.approximations
     assert set(ap) == {"form", "breitung", "hohenbichler", "tvedt", "paraboloid"}
-    # the paraboloid's exact probability needs no 1 + beta * kappa > 0
-    assert ap["paraboloid"] == pytest.approx(_exact_paraboloid(3.0, (-0.5, 0.1, 0.2)),
-                                             rel=1e-6)
+    # the paraboloid's integral exists, but the point is no minimum of |u|: refused too
+    assert ap["paraboloid"] is None
+    assert any("paraboloid refused" in m for m in res.messages)
     assert ap["breitung"] is None
     assert ap["hohenbichler"] is None and ap["tvedt"] is None
     assert ap["form"] == pytest.approx(stats.norm.sf(3.0), rel=1e-6)
@@ -247,3 +247,41 @@ def test_form_series_limit_state_against_monte_carlo():
     p = (g(*U.T).min(axis=1) <= 0).mean()
     se = np.sqrt(p * (1 - p) / len(U))
     assert abs(res.failure_probability - p) < 4 * se
+
+
+@pytest.mark.parametrize("beta0", [0.3, 3.0, 8.0, 15.0])
+def test_paraboloid_formula_keeps_relative_accuracy_far_in_the_tail(beta0):
+    from robustrel.plugins.sorm_formulas import sorm_probabilities
+
+    kappa = np.array([0.1, 0.2, -0.05])
+    values, _ = sorm_probabilities(beta0, kappa)
+    # p ~ 1e-51 at beta 15: an inversion that subtracted from 1/2 would have no digit left
+    assert values["paraboloid"] == pytest.approx(_exact_paraboloid(beta0, kappa), rel=1e-8)
+    flat, _ = sorm_probabilities(beta0, np.zeros(3))
+    assert flat["paraboloid"] == pytest.approx(stats.norm.sf(beta0), rel=1e-10)
+
+
+def test_search_stops_where_it_would_find_a_known_point_again_or_leave_the_window():
+    from robustrel.plugins.design_point_search import SearchOptions, find_design_point
+
+    prob = _paraboloid(3.0, (0.1, 0.2, -0.05))
+    star = np.array([0.0, 0.0, 0.0, 3.0])
+    start = np.array([1.5, 1.0, 0.0, 1.0])
+    g, J = prob.gradient_u(start)
+    opts = SearchOptions()
+
+    def run(**kw):
+        n0 = prob.n_evaluations
+        s = find_design_point(prob, 0, start, g[0], J[0], 3.0, opts, **kw)
+        return s, prob.n_evaluations - n0
+
+    free, n_free = run()
+    assert free.converged and np.allclose(free.u, star, atol=1e-2)
+    rejoin, n_rejoin = run(avoid=[star])
+    assert rejoin.abandoned and not rejoin.converged, rejoin.messages
+    assert "rejoins the design point at beta = 3" in rejoin.messages[-1]
+    assert n_rejoin < n_free
+    # the tangent plane at the start already puts the design point beyond 2.5: no evaluation
+    far, n_far = run(abandon_beyond=2.5)
+    assert far.abandoned and n_far == 0, far.messages
+    assert "> 2.5" in far.messages[-1]

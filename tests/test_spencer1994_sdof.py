@@ -61,6 +61,13 @@ def test_importance_factors_within_3_points(records, table, controller):
         assert abs(r.computed - r.paper) <= 3.0, r
 
 
+def test_form_sorm_needs_a_median_of_at_most_40_evaluations(records):
+    # issue 5: every limit-state point counted, gradients (one each) and Hessians included
+    counts = [r.n_evaluations for r in records if r.quantity == "beta" and r.table in "456"]
+    assert len(counts) == 9
+    assert float(np.median(counts)) <= 40, counts
+
+
 def test_beta_records_carry_true_evaluation_counts(records):
     for r in records:
         if r.quantity == "beta":
