@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import stats
 
 import robustrel
 from robustrel.errors import AnalysisError
@@ -118,12 +119,16 @@ def run_one(limit_state: str, controller: str, backend: str, seed: int,
     Returns
     -------
     dict
-        The record: case, tool, method, beta, n_evaluations, wall_s, status.
+        The record: case, tool, method, beta (the answer: for design-point methods the
+        series over every design point found), beta_design_point (the most probable design
+        point's own index, the quantity the paper tabulates; None for sampling methods),
+        n_evaluations, wall_s, status.
     """
     problem = sp.sdof_problem(controller, limit_state)
     tool = "openturns" if backend.startswith("openturns-") else "robustrel"
     method = backend.removeprefix("openturns-")
     t0 = time.perf_counter()
+    point = None
     try:
         result = robustrel.analyze(problem, backend, seed=seed, **(options or {}))
     except AnalysisError as exc:  # no answer; keep what was spent
@@ -136,8 +141,12 @@ def run_one(limit_state: str, controller: str, backend: str, seed: int,
         wall = time.perf_counter() - t0
         beta = float(result.beta) if np.isfinite(result.beta) else None
         n, status = int(result.n_evaluations), result.status
+        if result.design_points and method in ("form", "sorm"):
+            # most probable first; its own probability (SORM or FORM)
+            point = float(-stats.norm.ppf(result.design_points[0].probability))
     return {"case": f"{limit_state}/{controller}", "tool": tool, "method": method,
-            "beta": beta, "n_evaluations": n, "wall_s": round(wall, 4), "status": status}
+            "beta": beta, "beta_design_point": point, "n_evaluations": n,
+            "wall_s": round(wall, 4), "status": status}
 
 
 def rare_event(seed: int, target_cov: float = 0.1) -> dict[str, Any]:
@@ -175,8 +184,16 @@ def rare_event(seed: int, target_cov: float = 0.1) -> dict[str, Any]:
 
 
 def is_right(record: dict[str, Any]) -> bool:
-    """Whether a record's beta lies within 1 % of the paper's SORM beta."""
-    beta = record["beta"]
+    """Whether a record lies within 1 % of the paper's SORM beta.
+
+    The paper tabulates one design point per case (PROBAN's most probable one), so a
+    design-point method is judged on its most probable point's own index; a sampling method
+    on its answer.  Where a design-point method finds further points, its series answer
+    (``beta``) is the better estimate of the truth and may differ from the paper's value.
+    """
+    beta = record.get("beta_design_point")
+    if beta is None:
+        beta = record["beta"]
     ref = paper_beta(record["case"])
     return beta is not None and abs(beta - ref) <= RIGHT_TOLERANCE * abs(ref)
 
@@ -232,8 +249,13 @@ def format_tables(records: Sequence[dict[str, Any]], summary: dict[str, Any]) ->
     heads = [("rr" if t == "robustrel" else "ot") + " " + m for t, m in columns]
     lines = []
     for title, cell in (
-        ("beta (* = within 1 % of the paper's SORM beta)", lambda r: (
-            "-" if r["beta"] is None else f"{r['beta']:.3f}{'*' if is_right(r) else ' '}")),
+        ("beta, the answer (series over the design points found)", lambda r: (
+            "-" if r["beta"] is None else f"{r['beta']:.3f} ")),
+        ("beta compared with the paper: the most probable design point's own (design-point "
+         "methods), the answer (sampling); * = within 1 %", lambda r: (
+             "-" if (r.get("beta_design_point") or r["beta"]) is None else
+             f"{(r.get('beta_design_point') or r['beta']):.3f}"
+             f"{'*' if is_right(r) else ' '}")),
         ("limit-state evaluations", lambda r: f"{r['n_evaluations']}"),
         ("wall time (s)", lambda r: f"{r['wall_s']:.3f}"),
     ):
@@ -261,7 +283,7 @@ def format_tables(records: Sequence[dict[str, Any]], summary: dict[str, Any]) ->
                      f"{summary['form_sorm_wall_ratio']:.2f}")
     else:
         lines.append("  OpenTURNS not run: no wall-time ratio")
-    lines.append("  right (beta within 1 % of the paper): "
+    lines.append("  right (the paper's quantity within 1 % of its SORM beta): "
                  + ", ".join(f"{k} {v}" for k, v in summary["right"].items()))
     return "\n".join(lines)
 
