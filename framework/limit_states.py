@@ -14,8 +14,8 @@ import numpy as np
 
 from .closed_loop import ClosedLoop
 from .errors import ModelError
-from .linalg import ModeTracker, solve_lyapunov_batch
-from .response import check_spectral_density, stationary_covariance
+from .linalg import ModeTracker, map_chunks, output_variance_batch, solve_lyapunov_batch
+from .response import check_spectral_density
 from .sensitivities import eigenvalue_derivatives, matrix_derivatives, rms_variance_derivatives
 
 __all__ = ["FunctionLimitState", "LimitState", "RMSControl", "RMSResponse", "Stability"]
@@ -255,7 +255,8 @@ class Stability(_LoopLimitState):
         out = np.full(len(A), np.inf)
         finite = np.all(np.isfinite(A), axis=(1, 2))
         if finite.any():
-            out[finite] = np.linalg.eigvals(A[finite]).real.max(axis=1)
+            out[finite] = map_chunks(lambda a: np.linalg.eigvals(a).real.max(axis=1),
+                                     A[finite] if not finite.all() else A)
         return out
 
     def _anchors(self, X: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...], np.ndarray]:
@@ -418,14 +419,9 @@ class RMSResponse(_LoopLimitState):
     def rms(self, p: Batch) -> np.ndarray:
         """RMS of the response (N,); inf where the loop is unstable."""
         batch = self.loop.assemble(p)
-        check_spectral_density(self.spectral_density, batch.E.shape[2])
-        X = stationary_covariance(batch, self.spectral_density)
-        C = batch.output_map([self.output])[:, 0, :]
-        out = np.full(len(X), np.inf)
-        ok = np.isfinite(X).all(axis=(1, 2))
-        var = np.einsum("bj,bjk,bk->b", C[ok], X[ok], C[ok])
-        out[ok] = np.sqrt(np.maximum(var, 0.0))
-        return out
+        S = check_spectral_density(self.spectral_density, batch.E.shape[2])
+        C = batch.output_map([self.output])
+        return np.sqrt(output_variance_batch(batch.A, batch.E, S, C)[:, 0])
 
     def nested_failure_modes(self) -> LimitState | None:
         """The loop's :class:`Stability`: every unstable sample exceeds any RMS target."""

@@ -7,12 +7,53 @@ solver as the per-sample fallback where the eigenvectors are ill-conditioned).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import scipy.linalg
 
-__all__ = ["ModeTracker", "solve_lyapunov_batch"]
+__all__ = ["ModeTracker", "map_chunks", "output_variance_batch", "solve_lyapunov_batch",
+           "threads"]
+
+
+def threads() -> int:
+    """Worker threads of the batched kernels: ``ROBUSTREL_THREADS`` if set, else the CPUs.
+
+    LAPACK and NumPy's loops release the GIL, so blocks of a stack run in parallel; results
+    do not depend on the number (each sample is computed the same way in any block).
+    """
+    env = os.environ.get("ROBUSTREL_THREADS", "")
+    try:
+        n = int(env) if env else (os.cpu_count() or 1)
+    except ValueError:
+        n = 1
+    return max(1, n)
+
+
+_POOL: tuple[int, ThreadPoolExecutor] | None = None
+
+
+def map_chunks(fn: Callable[..., np.ndarray], *arrays: np.ndarray,
+               chunk: int = 1024) -> np.ndarray:
+    """``fn(*blocks)`` over blocks of ``chunk`` samples of the stacked ``arrays`` (same first
+    axis), on :func:`threads` threads, concatenated in order.  Blocks keep temporaries in
+    cache; small stacks run in the calling thread."""
+    global _POOL
+    n = len(arrays[0])
+    if n <= chunk:
+        return fn(*arrays)
+    starts = range(0, n, chunk)
+    workers = threads()
+    if workers == 1:
+        parts = [fn(*(a[i:i + chunk] for a in arrays)) for i in starts]
+    else:
+        if _POOL is None or _POOL[0] != workers:
+            _POOL = (workers, ThreadPoolExecutor(max_workers=workers,
+                                                 thread_name_prefix="robustrel"))
+        parts = list(_POOL[1].map(lambda i: fn(*(a[i:i + chunk] for a in arrays)), starts))
+    return np.concatenate(parts)
 
 #: The diagonalisation error grows like eps * cond(V)**2: above this the sample goes to SciPy.
 _COND_LIMIT = 1e4
@@ -63,6 +104,85 @@ def solve_lyapunov_batch(A: np.ndarray, Q: np.ndarray,
     for i in np.flatnonzero(~good):
         X[i] = scipy.linalg.solve_continuous_lyapunov(A[i], -Q[i])
     return X
+
+
+#: Largest accepted ratio of the summed magnitudes of the modal terms to the variance they add
+#: up to (the rounding error of the sum is about eps times it): above it the sample goes to the
+#: full Lyapunov solve.
+_CANCELLATION_LIMIT = 1e6
+#: Samples per block of the batched kernels.
+_CHUNK = 1024
+
+
+def output_variance_batch(A: np.ndarray, E: np.ndarray, S: np.ndarray,
+                          C: np.ndarray) -> np.ndarray:
+    """Stationary variances of outputs ``y = C z`` of ``dz = A z dt + E dw`` (white noise of
+    two-sided spectral density ``S``), for each system of a stack, without forming the
+    covariance.
+
+    With ``A = V diag(lambda) V^-1``, ``B = V^-1 E`` and ``W = C V`` the covariance
+    ``X`` of ``A X + X A^T + 2 pi E S E^T = 0`` gives ``C X C^T`` with entries
+    ``-2 pi sum_ij W_ki (B S B^H)_ij conj(W_kj) / (lambda_i + conj(lambda_j))`` (the modal
+    H2 formula), which costs one eigendecomposition and one solve per system instead of the
+    Lyapunov solve's inverse and four products.  Where the modal terms cancel to fewer than
+    ten significant digits (near-defective A), the sample goes to
+    :func:`solve_lyapunov_batch` instead.  Written here: no library batches either.
+
+    Parameters
+    ----------
+    A : (N, n, n) state matrices; E : (N, n, l) noise inputs; S : (l, l) spectral density;
+    C : (N, m, n) output rows.
+
+    Returns
+    -------
+    var : (N, m) variances; ``inf`` where A is not finite or not Hurwitz.
+    """
+    A = np.asarray(A, dtype=float)
+    if len(A) > _CHUNK:  # blocks keep the complex temporaries in cache (5x faster at 1e5)
+        return map_chunks(lambda a, e, c: output_variance_batch(a, e, S, c), A, E, C,
+                          chunk=_CHUNK)
+    N = A.shape[0]
+    m = C.shape[1]
+    out = np.full((N, m), np.inf)
+    finite = np.flatnonzero(np.all(np.isfinite(A), axis=(1, 2)))
+    if not finite.size:
+        return out
+    Af = A[finite] if finite.size < N else A
+    lam, V = np.linalg.eig(Af)
+    stable = lam.real.max(axis=1) < 0
+    if not stable.any():
+        return out
+    # the diagonal similarity that balances the batch's mean matrix conditions the eigenvector
+    # matrices of badly scaled loops (it cancels from the result in exact arithmetic); every
+    # finite sample is carried along (no copies) and the unstable ones are dropped at the end
+    _, T = scipy.linalg.matrix_balance(Af[stable].mean(axis=0), permute=False, separate=True)
+    d = T[0]
+    Vb = V / d[None, :, None]
+    Vb /= np.sqrt(np.einsum("bij,bij->bj", Vb.real, Vb.real)
+                  + np.einsum("bij,bij->bj", Vb.imag, Vb.imag))[:, None, :]
+    Ef = E[finite] if finite.size < N else E
+    Cf = C[finite] if finite.size < N else C
+    with np.errstate(all="ignore"):
+        B = np.linalg.solve(Vb, (Ef / d[None, :, None]).astype(complex))  # (k, n, l)
+        W = (Cf * d[None, None, :]) @ Vb  # (k, m, n)
+        if B.shape[2] == 1:  # B S B^H is an outer product
+            BSB = (S[0, 0] * B[:, :, 0])[:, :, None] * np.conj(B[:, None, :, 0])
+        else:
+            BSB = B @ S @ np.conj(np.swapaxes(B, 1, 2))
+        G = BSB / (lam[:, :, None] + np.conj(lam[:, None, :]))
+        var = -2.0 * np.pi * np.einsum("bki,bij,bkj->bk", W, G, np.conj(W)).real
+        aW = np.abs(W)
+        size = 2.0 * np.pi * np.einsum("bki,bij,bkj->bk", aW, np.abs(G), aW)
+        good = (stable & np.isfinite(var).all(axis=1) & np.isfinite(size).all(axis=1)
+                & (size <= _CANCELLATION_LIMIT * np.maximum(np.abs(var), 1e-300)).all(axis=1))
+    idx = finite
+    out[idx[good]] = np.maximum(var[good], 0.0)
+    rest = idx[stable & ~good]
+    if rest.size:
+        Q = 2.0 * np.pi * E[rest] @ S @ np.swapaxes(E[rest], 1, 2)
+        X = solve_lyapunov_batch(A[rest], Q)
+        out[rest] = np.maximum(np.einsum("bkj,bjl,bkl->bk", C[rest], X, C[rest]), 0.0)
+    return out
 
 
 def _clusters(lam: np.ndarray, tolerance: float) -> list[list[int]]:

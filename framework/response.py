@@ -14,7 +14,7 @@ import numpy as np
 
 from .closed_loop import ClosedLoop, ClosedLoopBatch
 from .errors import ModelError
-from .linalg import solve_lyapunov_batch
+from .linalg import output_variance_batch, solve_lyapunov_batch
 
 __all__ = ["check_spectral_density", "rms", "stationary_covariance"]
 
@@ -78,11 +78,5 @@ def rms(loop: ClosedLoop, params: Mapping[str, Any], outputs: Sequence[str],
     n = max(len(v) for v in p.values())
     p = {k: np.broadcast_to(v, (n,)) for k, v in p.items()}
     batch = loop.assemble(p)
-    X = stationary_covariance(batch, spectral_density)
-    C = batch.output_map(outputs)
-    stable = np.isfinite(X).all(axis=(1, 2))
-    out = np.full((n, len(outputs)), np.inf)
-    if stable.any():
-        var = np.einsum("bij,bjk,bik->bi", C[stable], X[stable], C[stable])
-        out[stable] = np.sqrt(np.maximum(var, 0.0))
-    return out
+    S = check_spectral_density(spectral_density, batch.E.shape[2])
+    return np.sqrt(output_variance_batch(batch.A, batch.E, S, batch.output_map(outputs)))

@@ -20,7 +20,7 @@ from robustrel import (
     rms,
 )
 from robustrel.examples import spencer1994 as sp
-from robustrel.linalg import solve_lyapunov_batch
+from robustrel.linalg import map_chunks, output_variance_batch, solve_lyapunov_batch
 
 
 @pytest.fixture(scope="module")
@@ -143,6 +143,47 @@ def test_solve_lyapunov_batch_against_scipy():
         res = A[i] @ X[i] + X[i] @ A[i].T + Q[i]
         assert np.abs(res).max() < 1e-8 * np.abs(Q[i]).max()
     np.testing.assert_allclose(X, np.swapaxes(X, 1, 2), rtol=0, atol=1e-12 * np.abs(X).max())
+
+
+@pytest.mark.parametrize("l", [1, 2])
+def test_output_variance_batch_against_scipy(l):
+    # modal H2 formula, blocked over a stack that spans several chunks, with unstable and
+    # non-finite samples and a defective (Jordan) matrix that must fall back to Lyapunov
+    rng = np.random.default_rng(7)
+    N, n, m = 2600, 5, 3
+    A = rng.standard_normal((N, n, n))
+    shift = np.linalg.eigvals(A).real.max(axis=1) + rng.uniform(-0.3, 2.0, N)
+    A -= shift[:, None, None] * np.eye(n)
+    A[5] = -np.eye(n) + np.diag(np.ones(n - 1), 1)  # Jordan block: V singular
+    A[6, 0, 0] = np.nan
+    E = rng.standard_normal((N, n, l))
+    C = rng.standard_normal((N, m, n))
+    F = rng.standard_normal((l, l))
+    S = F @ F.T + np.eye(l)
+    var = output_variance_batch(A, E, S, C)
+    stable = np.isfinite(A).all(axis=(1, 2))
+    stable[stable] = np.linalg.eigvals(A[stable]).real.max(axis=1) < 0
+    assert 0 < (~stable).sum() < N // 2
+    assert np.isinf(var[~stable]).all()
+    for i in [*np.flatnonzero(stable)[:40], 5]:
+        X = scipy.linalg.solve_continuous_lyapunov(A[i], -2 * np.pi * E[i] @ S @ E[i].T)
+        np.testing.assert_allclose(var[i], np.einsum("kj,jl,kl->k", C[i], X, C[i]),
+                                   rtol=1e-8)
+
+
+def test_blocked_kernels_do_not_depend_on_the_thread_count(monkeypatch):
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((5000, 6, 6))
+
+    def run():
+        return map_chunks(lambda a: np.linalg.eigvals(a).real.max(axis=1), A, chunk=700)
+
+    monkeypatch.setenv("ROBUSTREL_THREADS", "1")
+    one = run()
+    monkeypatch.setenv("ROBUSTREL_THREADS", "2")
+    two = run()
+    np.testing.assert_array_equal(one, two)
+    np.testing.assert_array_equal(one, np.linalg.eigvals(A).real.max(axis=1))
 
 
 def test_solve_lyapunov_batch_defective_matrix_and_shared_rhs():
@@ -288,3 +329,14 @@ def test_delay_realisation_is_pade_of_tau():
         np.testing.assert_allclose(got(w), ref(w), rtol=1e-9)
         # and approximates exp(-tau s) at low frequency
         assert abs(got(0.1j / tau) - np.exp(-0.1j)) < 1e-8
+
+
+def test_output_variance_batch_near_defective_accuracy():
+    # the modal terms cancel there; the cancellation check must hand these to Lyapunov
+    A = _near_defective_stack()
+    E = np.ones((len(A), 2, 1))
+    C = np.array([[[1.0, 0.3]]]).repeat(len(A), axis=0)
+    var = output_variance_batch(A, E, np.eye(1), C)
+    for i in range(len(A)):
+        X = scipy.linalg.solve_continuous_lyapunov(A[i], -2 * np.pi * E[i] @ E[i].T)
+        np.testing.assert_allclose(var[i, 0], C[i, 0] @ X @ C[i, 0], rtol=1e-8)
