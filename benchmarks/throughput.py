@@ -6,12 +6,14 @@ rates are measured in this process:
 
 * ``batched_per_s``: ``problem.system_g_x`` on the whole batch (the series-system value:
   ``-max Re lambda`` for ``stability``, through :meth:`Stability.max_real_part`; the logarithmic
-  RMS margin for ``rms_response`` on ``x`` and ``rms_control``, through the stationary Lyapunov
-  solve), closed-loop assembly included;
+  RMS margin for ``rms_response`` on ``x`` and ``rms_control``, through the modal H2 formula),
+  closed-loop assembly included;
 * ``bare_eigvals_per_s``: ``np.linalg.eigvals`` on the same stacked closed-loop matrices,
   assembled before the clock starts: the physical limit of any eigenvalue-based kernel;
 * ``loop_per_s``: the same ``problem.system_g_x`` called once per sample in a Python loop, timed
-  on a subsample and scaled.
+  on a subsample and scaled;
+* ``batched_single_thread_per_s``: ``batched_per_s`` with ``ROBUSTREL_THREADS=1`` (the batched
+  kernels run their blocks on every CPU by default; ``threads`` records how many).
 
 Part 2, scaling.  ``ShearBuilding(n)`` for n = 1, 3, 10, 30, 100 stories (m = 5.6, c = 2.6,
 k = 5034 per story, the three-story building's first-story values) under velocity feedback of
@@ -29,12 +31,13 @@ Run ``python benchmarks/throughput.py [--n 100000] [--max-stories 100] [--json F
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
 import subprocess
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -133,6 +136,8 @@ def measure_kernel(controller: str, kernel: str, n: int, loop_n: int, repeat: in
     problem = sp.sdof_problem(controller, KERNELS[kernel])
     _, x = problem.space.sample(n, np.random.default_rng(seed))
     batched = best_time(lambda: problem.system_g_x(x), repeat)
+    with single_thread():
+        batched_1 = best_time(lambda: problem.system_g_x(x), repeat)
     A = problem.limit_state.loop.assemble(problem.space.as_mapping(x)).A  # before the clock
     bare = best_time(lambda: np.linalg.eigvals(A), repeat)
     sub = x[: min(loop_n, n)]
@@ -146,22 +151,45 @@ def measure_kernel(controller: str, kernel: str, n: int, loop_n: int, repeat: in
         raise RuntimeError(f"{kernel}/{controller}: loop and batch disagree")
     rec = {"kernel": kernel, "n_states": int(A.shape[1]), "n_samples": int(n),
            "batched_per_s": n / batched, "loop_per_s": len(sub) / looped,
-           "bare_eigvals_per_s": n / bare}
+           "bare_eigvals_per_s": n / bare, "threads": rr.linalg.threads(),
+           "batched_single_thread_per_s": n / batched_1}
     rec["ratio_to_bare"] = rec["batched_per_s"] / rec["bare_eigvals_per_s"]
     rec["ratio_to_loop"] = rec["batched_per_s"] / rec["loop_per_s"]
+    rec["single_thread_ratio_to_bare"] = (rec["batched_single_thread_per_s"]
+                                          / rec["bare_eigvals_per_s"])
+    rec["single_thread_ratio_to_loop"] = (rec["batched_single_thread_per_s"]
+                                          / rec["loop_per_s"])
     return rec
+
+
+@contextlib.contextmanager
+def single_thread() -> Iterator[None]:
+    """Run robustrel's batched kernels on one thread (``ROBUSTREL_THREADS=1``) inside."""
+    old = os.environ.get("ROBUSTREL_THREADS")
+    os.environ["ROBUSTREL_THREADS"] = "1"
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["ROBUSTREL_THREADS"]
+        else:
+            os.environ["ROBUSTREL_THREADS"] = old
 
 
 def format_kernels(records: Sequence[dict[str, Any]], loop_n: int) -> str:
     """Plain-text table of the kernel records."""
-    head = (f"{'kernel':<14}{'states':>7}{'N':>9}{'batched/s':>12}{'bare eig/s':>12}"
-            f"{'loop/s':>10}{'batch/bare':>12}{'batch/loop':>12}")
-    lines = [f"part 1: samples per second (loop rate from {loop_n} samples one at a time)", head]
+    t = records[0]["threads"] if records else 1
+    head = (f"{'kernel':<14}{'states':>7}{'N':>9}{'batch 1t/s':>12}{f'batch {t}t/s':>12}"
+            f"{'bare eig/s':>12}{'loop/s':>10}{'1t/bare':>9}{f'{t}t/bare':>9}"
+            f"{'1t/loop':>9}{f'{t}t/loop':>9}")
+    lines = [f"part 1: samples per second (loop rate from {loop_n} samples one at a time; "
+             f"batched on 1 thread and on {t}; bare eigvals is NumPy's, on one thread)", head]
     for r in records:
         lines.append(f"{r['kernel']:<14}{r['n_states']:>7}{r['n_samples']:>9}"
-                     f"{r['batched_per_s']:>12,.0f}{r['bare_eigvals_per_s']:>12,.0f}"
-                     f"{r['loop_per_s']:>10,.0f}{r['ratio_to_bare']:>12.2f}"
-                     f"{r['ratio_to_loop']:>11.1f}x")
+                     f"{r['batched_single_thread_per_s']:>12,.0f}{r['batched_per_s']:>12,.0f}"
+                     f"{r['bare_eigvals_per_s']:>12,.0f}{r['loop_per_s']:>10,.0f}"
+                     f"{r['single_thread_ratio_to_bare']:>9.2f}{r['ratio_to_bare']:>9.2f}"
+                     f"{r['single_thread_ratio_to_loop']:>8.1f}x{r['ratio_to_loop']:>8.1f}x")
     return "\n".join(lines)
 
 

@@ -251,13 +251,19 @@ class Stability(_LoopLimitState):
 
     def max_real_part(self, p: Batch) -> np.ndarray:
         """``max_j Re lambda_j`` (N,) without tracking (inf where the matrix is not finite)."""
-        A = self.loop.assemble(p).A
-        out = np.full(len(A), np.inf)
-        finite = np.all(np.isfinite(A), axis=(1, 2))
-        if finite.any():
-            out[finite] = map_chunks(lambda a: np.linalg.eigvals(a).real.max(axis=1),
-                                     A[finite] if not finite.all() else A)
-        return out
+        keys = list(p)
+        n = max(np.size(p[k]) for k in keys)
+        X = np.column_stack([np.broadcast_to(np.asarray(p[k], dtype=float), (n,)) for k in keys])
+
+        def block(xb: np.ndarray) -> np.ndarray:  # assembly and eigenvalues, block by block
+            A = self.loop.assemble(dict(zip(keys, xb.T, strict=True))).A
+            out = np.full(len(A), np.inf)
+            finite = np.all(np.isfinite(A), axis=(1, 2))
+            if finite.any():
+                out[finite] = np.linalg.eigvals(A[finite]).real.max(axis=1)
+            return out
+
+        return map_chunks(block, X)
 
     def _anchors(self, X: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...], np.ndarray]:
         """Start of each continuation path: the nominal point, or the nearest point tracked
@@ -418,10 +424,17 @@ class RMSResponse(_LoopLimitState):
 
     def rms(self, p: Batch) -> np.ndarray:
         """RMS of the response (N,); inf where the loop is unstable."""
-        batch = self.loop.assemble(p)
-        S = check_spectral_density(self.spectral_density, batch.E.shape[2])
-        C = batch.output_map([self.output])
-        return np.sqrt(output_variance_batch(batch.A, batch.E, S, C)[:, 0])
+        keys = list(p)
+        n = max(np.size(p[k]) for k in keys)
+        X = np.column_stack([np.broadcast_to(np.asarray(p[k], dtype=float), (n,)) for k in keys])
+
+        def block(xb: np.ndarray) -> np.ndarray:  # assembly and modal variance, by blocks
+            batch = self.loop.assemble(dict(zip(keys, xb.T, strict=True)))
+            S = check_spectral_density(self.spectral_density, batch.E.shape[2])
+            C = batch.output_map([self.output])
+            return np.sqrt(output_variance_batch(batch.A, batch.E, S, C)[:, 0])
+
+        return map_chunks(block, X)
 
     def nested_failure_modes(self) -> LimitState | None:
         """The loop's :class:`Stability`: every unstable sample exceeds any RMS target."""

@@ -145,8 +145,8 @@ def test_solve_lyapunov_batch_against_scipy():
     np.testing.assert_allclose(X, np.swapaxes(X, 1, 2), rtol=0, atol=1e-12 * np.abs(X).max())
 
 
-@pytest.mark.parametrize("l", [1, 2])
-def test_output_variance_batch_against_scipy(l):
+@pytest.mark.parametrize("n_noise", [1, 2])
+def test_output_variance_batch_against_scipy(n_noise):
     # modal H2 formula, blocked over a stack that spans several chunks, with unstable and
     # non-finite samples and a defective (Jordan) matrix that must fall back to Lyapunov
     rng = np.random.default_rng(7)
@@ -156,10 +156,10 @@ def test_output_variance_batch_against_scipy(l):
     A -= shift[:, None, None] * np.eye(n)
     A[5] = -np.eye(n) + np.diag(np.ones(n - 1), 1)  # Jordan block: V singular
     A[6, 0, 0] = np.nan
-    E = rng.standard_normal((N, n, l))
+    E = rng.standard_normal((N, n, n_noise))
     C = rng.standard_normal((N, m, n))
-    F = rng.standard_normal((l, l))
-    S = F @ F.T + np.eye(l)
+    F = rng.standard_normal((n_noise, n_noise))
+    S = F @ F.T + np.eye(n_noise)
     var = output_variance_batch(A, E, S, C)
     stable = np.isfinite(A).all(axis=(1, 2))
     stable[stable] = np.linalg.eigvals(A[stable]).real.max(axis=1) < 0
