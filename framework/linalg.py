@@ -269,6 +269,25 @@ class ModeTracker:
         labels = np.empty((N, n), dtype=int)
         src = np.empty((N, n), dtype=int)
         ratio = np.zeros(N)
+        if N == 1:  # one path (a design-point search): the same greedy matching in plain Python
+            order = np.argsort(D[0].ravel(), kind="stable")
+            free_i, free_j = [True] * n, [True] * n
+            worst, left = 0.0, n
+            sep0, lab0, D0 = sep[0].tolist(), lab_prev[0].tolist(), D[0]
+            for flat in order.tolist():
+                i, j = divmod(flat, n)
+                if free_i[i] and free_j[j]:
+                    free_i[i] = free_j[j] = False
+                    labels[0, i], src[0, i] = lab0[j], j
+                    if np.isfinite(sep0[j]) and sep0[j] > 0:
+                        worst = max(worst, float(D0[i, j]) / sep0[j])
+                    elif np.isfinite(sep0[j]):
+                        worst = np.inf if D0[i, j] > 0 else worst
+                    left -= 1
+                    if not left:
+                        break
+            ratio[0] = worst
+            return labels, src, ratio
         rows = np.arange(N)
         Dk = D.copy()
         for _ in range(n):

@@ -59,7 +59,14 @@ def eigenvalue_derivatives(lam: np.ndarray, V: np.ndarray,
     """``d lambda / d p`` (N, n, P) for eigenvalues ``lam`` (N, n), eigenvectors ``V`` (N, n, n)
     and matrix derivatives ``dA[k]`` (N, n, n) of P parameters."""
     W = np.linalg.inv(V)
-    return np.stack([np.einsum("bkj,bjl,blk->bk", W, d, V) for d in dA], axis=2)
+    out = np.empty((*lam.shape, len(dA)), dtype=complex)
+    for p, d in enumerate(dA):
+        # only the rows of dA/dp that are not zero anywhere in the batch contribute (a story
+        # parameter touches a few rows of a building's A): w_k dA v_k over those rows
+        rows = np.flatnonzero(np.any(d != 0, axis=(0, 2)))
+        WdA = W[:, :, rows] @ d[:, rows, :]  # (N, n, n), BLAS
+        out[:, :, p] = np.einsum("bkl,blk->bk", WdA, V)
+    return out
 
 
 def rms_variance_derivatives(A: np.ndarray, X: np.ndarray, c: np.ndarray,
