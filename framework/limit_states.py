@@ -22,6 +22,9 @@ __all__ = ["FunctionLimitState", "LimitState", "RMSControl", "RMSResponse", "Sta
 
 Batch = Mapping[str, np.ndarray]
 
+#: Matrix entries (all points, all 2 P perturbed copies) one exact-gradient block may hold.
+_GRADIENT_BUDGET = 2e6
+
 
 class LimitState(ABC):
     """A vectorised limit-state function ``g(x)`` with one or more series components."""
@@ -173,6 +176,22 @@ class _LoopLimitState(LimitState):
     def _one(nominal: Mapping[str, float]) -> dict[str, np.ndarray]:
         return {k: np.array([float(v)]) for k, v in nominal.items()}
 
+    def gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
+        """Values and exact derivatives (see the subclasses), taken over blocks of points small
+        enough that the ``2 P`` perturbed copies of each point's matrices stay within about
+        32 MB (a 30-story loop: five points at a time)."""
+        N = len(next(iter(p.values())))
+        size = max(1, int(_GRADIENT_BUDGET
+                          // (len(self.parameter_names) * self.loop.n_states ** 2)))
+        if N <= size:
+            return self._gradient(p)
+        parts = [self._gradient({k: np.broadcast_to(np.asarray(v, dtype=float), (N,))[i:i + size]
+                                 for k, v in p.items()}) for i in range(0, N, size)]
+        return (np.concatenate([g for g, _ in parts]), np.concatenate([d for _, d in parts]))
+
+    def _gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError(f"{type(self).__name__} has no exact gradient")
+
 
 class Stability(_LoopLimitState):
     """Probability of instability: one component ``-Re lambda`` per closed-loop mode.
@@ -293,7 +312,7 @@ class Stability(_LoopLimitState):
 
     has_gradient = True
 
-    def gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
+    def _gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
         """Component values and their exact derivatives: for each point, the eigenvalue of the
         component's cluster with the largest real part is differentiated (simple-eigenvalue
         formula, matrix derivatives of the assembly)."""
@@ -448,7 +467,7 @@ class RMSResponse(_LoopLimitState):
         Q = 2.0 * np.pi * batch.E @ S @ np.swapaxes(batch.E, 1, 2)
         return batch.A, Q, batch.output_map([self.output])[:, 0, :]
 
-    def gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
+    def _gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
         """Values and exact derivatives of ``ln(threshold / sigma)`` by one adjoint Lyapunov
         solve per point (zero derivative where the loop is unstable)."""
         keys = list(self.parameter_names)

@@ -23,6 +23,9 @@ __all__ = ["eigenvalue_derivatives", "matrix_derivatives", "rms_variance_derivat
 
 Batch = Mapping[str, np.ndarray]
 
+#: Perturbed copies assembled per call by :func:`matrix_derivatives`.
+_BLOCK = 64
+
 
 def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batch,
                        names: Sequence[str], *, rel_step: float = 1e-6
@@ -44,13 +47,21 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
     for k, n in enumerate(names):
         big[n][2 * k * N:(2 * k + 1) * N] += steps[n]
         big[n][(2 * k + 1) * N:(2 * k + 2) * N] -= steps[n]
-    arrays = build(big)
-    out = []
-    for k, n in enumerate(names):
-        h2 = (2 * steps[n])
-        out.append(tuple(
-            (a[2 * k * N:(2 * k + 1) * N] - a[(2 * k + 1) * N:(2 * k + 2) * N])
-            / h2.reshape((-1,) + (1,) * (a.ndim - 1)) for a in arrays))
+    total = 2 * P * N
+    first = build({k: v[:_BLOCK] for k, v in big.items()})
+    arrays = [np.empty((total, *f.shape[1:]), dtype=f.dtype) for f in first]
+    for arr, f in zip(arrays, first, strict=True):
+        arr[: len(f)] = f
+    for i in range(_BLOCK, total, _BLOCK):  # blocks of copies keep large matrices in cache
+        for arr, f in zip(arrays, build({k: v[i:i + _BLOCK] for k, v in big.items()}),
+                          strict=True):
+            arr[i:i + len(f)] = f
+    h2 = 2.0 * np.stack([np.broadcast_to(steps[n], (N,)) for n in names])  # (P, N)
+    diffs = []
+    for arr in arrays:
+        a4 = arr.reshape(P, 2, N, *arr.shape[1:])
+        diffs.append((a4[:, 0] - a4[:, 1]) / h2.reshape(P, N, *(1,) * (arr.ndim - 1)))
+    out = [tuple(d[k] for d in diffs) for k in range(P)]
     return out
 
 
