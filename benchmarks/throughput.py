@@ -57,8 +57,8 @@ CONTROLLERS = ("kalman", "lqr")
 STORIES = (1, 3, 10, 30, 100)
 #: FORM options of the scaling section: the mode the loop destabilises has the smallest
 #: linearised index at the mean for every building (checked in the output: the design point's
-#: mode), so two components are searched; probes and the directional check are off.
-FORM_CAPS = {"max_components": 2, "n_probes": 0, "n_directions": 0}
+#: mode), so two components are searched; probes, saddle check and directional check are off.
+FORM_CAPS = {"max_components": 2, "n_probes": 0, "n_directions": 0, "saddle_check": False}
 #: Story values of the scaling buildings (inch, lbf, s) and the delay.
 STORY = {"m": 5.6, "c": 2.6, "k": 5034.0}
 TAU = 0.020

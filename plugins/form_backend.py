@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 from scipy import stats
+from scipy.sparse.linalg import LinearOperator, eigsh
 
 from robustrel import (
     Backend,
@@ -64,7 +65,7 @@ class _AxisBatch:
     def evaluate(cls, problem: ReliabilityProblem, radius: float) -> _AxisBatch:
         q = problem.n_random
         pts = radius * np.vstack([np.eye(q), -np.eye(q)])
-        if problem.has_exact_gradient:
+        if problem.has_exact_gradient and q <= _AXES_MAX:
             g, J = problem.gradients_u(pts)
             return cls(radius, pts, g, J)
         return cls(radius, pts, problem.g_u(pts), None)
@@ -76,6 +77,15 @@ class _AxisBatch:
             return self.points[i], float(self.g[i, j]), self.jacobian[i, j]
         gs, Js = problem.gradient_u(self.points[i], step=step, components=[j])
         return self.points[i], float(gs[0]), Js[0]
+
+
+#: Above this many random variables FORM's saddle check finds the most negative curvature by
+#: Lanczos iteration instead of taking the whole Hessian (SORM takes it anyway).
+_FULL_HESSIAN_MAX = 100
+#: Above this many random variables the 2 q half-axes of the directional check and of the probes
+#: cost more than the searches they guard: the check runs only when asked for, and the probes
+#: evaluate values only.
+_AXES_MAX = 50
 
 
 class FORMBackend(Backend):
@@ -106,7 +116,8 @@ class FORMBackend(Backend):
     n_directions : int or None
         Directions of the directional check run after the searches (the ``2 q`` coordinate
         half-axes first, then quasi-random ones), each probed at 0.95 times the best design
-        point's index; None: the ``2 q`` half-axes; 0 switches the check off.
+        point's index; None: the ``2 q`` half-axes up to 50 random variables, no check above;
+        0 switches the check off.
     use_nested : bool
         Also search from where the road to the limit state's nested failure modes (for an RMS
         limit state: instability) crosses ``g = 0``; such design points are missed by a search
@@ -116,16 +127,20 @@ class FORMBackend(Backend):
         looking for further local design points of the same component (0: none).
     saddle_check : bool
         Take the Hessian at every converged design point within ``window`` of the best (q
-        gradient evaluations with an exact gradient; SORM reuses it) and, where a principal
-        curvature has ``1 + beta kappa <= 0``, the point is a saddle of ``|u|`` on the surface,
-        not a minimum: restart along that curvature's direction (both signs) to reach the
-        design points on either side.
+        gradient evaluations with an exact gradient; SORM reuses it; FORM with more than 100
+        variables finds only the most negative curvature, by Lanczos iteration on
+        Hessian-vector products, some 20-30 evaluations) and, where a principal curvature has
+        ``1 + beta kappa <= 0``, the point is a saddle of ``|u|`` on the surface, not a
+        minimum: restart along that curvature's direction (both signs) to reach the design
+        points on either side.
     hessian_step : float
         Difference step (standard deviations) of that Hessian.
     """
 
     name = "form"
     method = "FORM"
+    #: Whether the analysis uses the whole Hessian at the design points anyway (SORM).
+    needs_hessian = False
     capabilities = Capabilities(design_point=True, importance_factors=True, rare_events=True,
                                 correlated_inputs=True, series_systems=True)
 
@@ -233,10 +248,14 @@ class FORMBackend(Backend):
                 "g_mean": g0.tolist()}
         if self.saddle_check:
             out += self._saddle_restarts(problem, out, g0, opts, messages, diag)
-        directional = self.n_directions is None or self.n_directions > 0
+        q_big = problem.n_random > _AXES_MAX
+        directional = (self.n_directions is None and not q_big) or bool(self.n_directions)
+        if self.n_directions is None and q_big:
+            diag["directional_check"] = {"skipped": f"{problem.n_random} random variables > "
+                                         f"{_AXES_MAX}; give n_directions to run it"}
         betas = [float(np.linalg.norm(s.u)) for _, s in out if s.converged]
         axes = (_AxisBatch.evaluate(problem, 0.95 * min(betas))
-                if betas and (self.n_probes or directional) else None)
+                if betas and (self.n_probes or directional) and not q_big else None)
         if self.n_probes:
             out += self._probe_restarts(problem, out, g0, opts, messages, diag, axes)
         if self.use_nested:
@@ -269,6 +288,33 @@ class FORMBackend(Backend):
             H[i, j] = H[j, i] = (a - b - c + d) / (4 * h * h)
         return H
 
+    def _smallest_curvature(self, problem: ReliabilityProblem, u: np.ndarray, component: int,
+                            grad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The most negative principal curvature and its direction, by Lanczos iteration
+        (:func:`scipy.sparse.linalg.eigsh`) on the tangent-projected Hessian, each product a
+        difference of exact gradients (one evaluation): in many dimensions far fewer than the
+        ``q`` a full Hessian needs."""
+        q, h = len(u), self.hessian_step
+        norm = float(np.linalg.norm(grad))
+        alpha = grad / norm
+
+        def project(v: np.ndarray) -> np.ndarray:
+            return v - alpha * (alpha @ v)
+
+        def matvec(v: np.ndarray) -> np.ndarray:
+            v = project(np.asarray(v, dtype=float).ravel())
+            size = float(np.linalg.norm(v))
+            if size == 0:
+                return np.zeros(q)
+            _, J = problem.gradients_u((u + h * v / size)[None, :])
+            return project((J[0, component] - grad) * (size / h)) / norm
+
+        op = LinearOperator((q, q), matvec=matvec, dtype=float)
+        val, vec = eigsh(op, k=1, which="SA", tol=1e-2, maxiter=10 * q,
+                         v0=project(np.ones(q) / np.sqrt(q)))
+        d = project(vec[:, 0])
+        return val, (d / np.linalg.norm(d))[None, :]
+
     def _saddle_restarts(self, problem: ReliabilityProblem, found: list[tuple[int, Search]],
                          g0: np.ndarray, opts: SearchOptions, messages: list[str],
                          diag: dict[str, Any]) -> list[tuple[int, Search]]:
@@ -284,9 +330,13 @@ class FORMBackend(Backend):
             beta = float(np.linalg.norm(s.u))
             if beta > best + self.window or beta == 0 or not np.all(np.isfinite(s.grad)):
                 continue
-            if s.hessian is None:
+            if s.hessian is None and (self.needs_hessian or problem.n_random <= _FULL_HESSIAN_MAX
+                                      or not problem.has_exact_gradient):
                 s.hessian = self._hessian(problem, s.u, j, s.grad)
-            kappa, dirs = principal_curvatures(s.grad, s.hessian)
+            if s.hessian is not None:
+                kappa, dirs = principal_curvatures(s.grad, s.hessian)
+            else:
+                kappa, dirs = self._smallest_curvature(problem, s.u, j, s.grad)
             for k, d in zip(kappa, dirs, strict=True):
                 if 1.0 + beta * k > 0:
                     continue

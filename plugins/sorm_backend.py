@@ -33,6 +33,7 @@ class SORMBackend(FORMBackend):
 
     name = "sorm"
     method = "SORM"
+    needs_hessian = True
 
     def __init__(self, *, formula: str = "paraboloid", hessian_step: float = 1e-3,
                  max_iterations: int = 100, tol_residual: float = 1e-6,

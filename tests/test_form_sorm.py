@@ -8,6 +8,7 @@ from scipy import stats
 
 from robustrel import (
     FunctionLimitState,
+    LimitState,
     ParameterSpace,
     ReliabilityProblem,
     analyze,
@@ -285,3 +286,46 @@ def test_search_stops_where_it_would_find_a_known_point_again_or_leave_the_windo
     far, n_far = run(abandon_beyond=2.5)
     assert far.abandoned and n_far == 0, far.messages
     assert "> 2.5" in far.messages[-1]
+
+
+class _ExactParaboloid(LimitState):
+    """``3 - u_q + sum(kappa_i u_i^2) / 2`` with its exact gradient, in any dimension."""
+
+    has_gradient = True
+    name = "paraboloid"
+
+    def __init__(self, kappa):
+        self.kappa = np.asarray(kappa, dtype=float)
+        self.q = len(self.kappa) + 1
+
+    @property
+    def parameter_names(self):
+        return tuple(f"u{i}" for i in range(self.q))
+
+    def _u(self, p):
+        return np.column_stack([p[n] for n in self.parameter_names])
+
+    def evaluate(self, p):
+        U = self._u(p)
+        return (3.0 - U[:, -1] + 0.5 * (U[:, :-1] ** 2 @ self.kappa))[:, None]
+
+    def gradient(self, p):
+        U = self._u(p)
+        G = np.zeros((len(U), 1, self.q))
+        G[:, 0, :-1] = U[:, :-1] * self.kappa
+        G[:, 0, -1] = -1.0
+        return self.evaluate(p), G
+
+
+def test_saddle_check_in_many_dimensions_uses_lanczos():
+    # 301 variables: a full Hessian would cost 301 evaluations; Lanczos finds kappa = -0.5
+    kappa = np.random.default_rng(1).uniform(-0.1, 0.1, 300)
+    kappa[7] = -0.5
+    space = ParameterSpace({f"u{i}": normal(0.0, 1.0) for i in range(301)})
+    res = analyze(ReliabilityProblem(space, _ExactParaboloid(kappa)), method="form",
+                  n_probes=0, n_directions=0)
+    betas = sorted(dp.beta for dp in res.design_points)
+    np.testing.assert_allclose(betas[:2], [np.sqrt(8.0)] * 2, rtol=1e-4)
+    (first, *_) = res.diagnostics["saddle_restarts"]
+    assert first["kappa"] == pytest.approx(-0.5, abs=1e-2)
+    assert res.n_evaluations < 100
