@@ -95,7 +95,9 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
         found so far plus its window, so that no evaluations go to regions that cannot matter.
     avoid : list of (q,) arrays, optional
         Design points already known: a search whose iterate comes within 15 % of one's index
-        of it is converging there and stops (marked ``abandoned``) instead of finding it again.
+        of it, while the tangent plane there puts the design point no nearer the mean than 97 %
+        of that index, is converging there and stops (marked ``abandoned``) instead of finding
+        it again.
     """
     budget = options.max_iterations if max_iterations is None else max_iterations
     step = options.gradient_step
@@ -163,14 +165,19 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
             stalled = True
             break
         u = trial
+        have = False  # value and gradient at u already taken
         near = [k for k in avoid or ()
                 if np.linalg.norm(u - k) <= 0.15 * max(1.0, float(np.linalg.norm(k)))]
         if near:
-            messages.append(f"abandoned: rejoins the design point at beta = "
-                            f"{np.linalg.norm(near[0]):.4g}")
-            abandoned = True
             g, grad = (gt, trial_grad) if exact and trial_grad is not None else grad_at(u)
-            break
+            gn = float(np.linalg.norm(grad))
+            heading = abs(g - grad @ u) / gn if gn > 0 else np.inf  # tangent plane's index
+            k_beta = float(np.linalg.norm(near[0]))
+            if heading >= 0.97 * k_beta:  # near a known point and not heading anywhere nearer
+                messages.append(f"abandoned: rejoins the design point at beta = {k_beta:.4g}")
+                abandoned = True
+                break
+            have = True  # keep going
         if options.stop_outside_physical:
             ok, why = problem.is_physical(u[None, :])
             if not ok[0]:
@@ -178,7 +185,9 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
                                 f"{np.linalg.norm(u):.3g} ({', '.join(why)})")
                 outside = True
                 break
-        if exact and trial_grad is not None:
+        if have:
+            pass
+        elif exact and trial_grad is not None:
             g, grad = gt, trial_grad
         else:
             g, grad = grad_at(u)

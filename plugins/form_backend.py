@@ -49,6 +49,47 @@ def _distinct(g0: np.ndarray, J0: np.ndarray) -> list[int]:
     return keep
 
 
+def _crossing(problem: ReliabilityProblem, up: np.ndarray, j: int, g_mean: float,
+              step: float, tol: float = 2.4e-4) -> tuple[float, float, np.ndarray | None]:
+    """Where component ``j`` crosses zero on the segment ``t up`` from the mean (safe) to the
+    failing ``up``, to ``tol`` in ``t``, with the value and gradient there (gradient None if
+    not taken).
+
+    Near the road to instability an RMS surface bends sharply, so a search must start close to
+    it.  With an exact gradient each evaluation gives value and slope, and Newton steps from
+    the latest point with a slope (bisection whenever a step leaves the bracket, or the point
+    is flat, as an unstable sample of an RMS limit state is) converge in a few evaluations;
+    without one this is bisection, ending on the safe side.
+    """
+    lo, hi = 0.0, 1.0  # g(lo up) > 0 >= g(hi up)
+    best = (0.0, g_mean, None)
+    newton_from: tuple[float, float, float] | None = None  # (t, g, slope)
+    exact = problem.has_exact_gradient
+    while hi - lo > tol:
+        t = 0.5 * (lo + hi)
+        if newton_from is not None:
+            t0, g_0, s0 = newton_from
+            cand = t0 - g_0 / s0
+            if lo < cand < hi:
+                t = cand
+        if exact:
+            gv, J = problem.gradient_u(t * up, step=step, components=[j])
+            g_t, J_t = float(gv[0]), J[0]
+            slope = float(J_t @ up)
+        else:
+            g_t, J_t, slope = float(problem.g_u((t * up)[None, :])[0, j]), None, 0.0
+        if g_t > 0:
+            lo = t
+        else:
+            hi = t
+        if g_t > 0 or (exact and slope != 0):
+            best = (t, g_t, J_t)
+        newton_from = (t, g_t, slope) if slope < 0 else None
+        if newton_from is not None and abs(g_t / slope) <= tol:
+            break  # the next Newton step would be shorter than the tolerance
+    return best
+
+
 @dataclass(frozen=True)
 class _AxisBatch:
     """The limit state at ``radius`` along the ``2 q`` coordinate half-axes, evaluated once for
@@ -444,18 +485,15 @@ class FORMBackend(Backend):
             j = int(gp.argmin())
             if gp[j] > 0:
                 continue
-            lo, hi = 0.0, 1.0  # g_j(lo * up) > 0 >= g_j(hi * up)
-            for _ in range(6):  # the crossing to 1.6 % of |u_p|: a start, not a result
-                mid = 0.5 * (lo + hi)
-                if problem.g_u((mid * up)[None, :])[0, j] > 0:
-                    lo = mid
-                else:
-                    hi = mid
-            start = lo * up
+            t, g_start, J_start = _crossing(problem, up, j, float(g0[j]), opts.gradient_step)
+            start = t * up
             if np.linalg.norm(start) > best + self.window:
                 continue
-            gs, Js = problem.gradient_u(start, step=opts.gradient_step, components=[j])
-            s = find_design_point(problem, j, start, gs[0], Js[0], max(abs(g0[j]), 1e-300), opts,
+            if J_start is None:
+                gs, Js = problem.gradient_u(start, step=opts.gradient_step, components=[j])
+                g_start, J_start = float(gs[0]), Js[0]
+            s = find_design_point(problem, j, start, g_start, J_start, max(abs(g0[j]), 1e-300),
+                                  opts,
                                   avoid=[o.u for jj, o in found if jj == j and o.converged])
             if s.abandoned:
                 report.append({"probe_beta": float(np.linalg.norm(up)), "skipped":

@@ -87,3 +87,16 @@ def test_five_story_building_with_lqg_stability():
     dp = res.design_points[0]
     lam = np.linalg.eigvals(loop.assemble(space.as_mapping(dp.x[None, :])).A[0])
     assert abs(lam.real.max()) < 1e-4  # the design point is on the stability boundary
+
+
+def test_rms_failure_of_gamma200_accel_loop_contains_its_likeliest_instability(table8):
+    # every unstable sample exceeds any RMS target, so P(RMS) >= P(unstable): the nested search
+    # must reach the RMS design point on the road to the third-mode instability (beta 2.247),
+    # which a search from the mean misses (beta 3.325).  (The full bound, the Table 8 series
+    # 1.34e-2, is missed by 5 %: the nested search does not look for the instability's second
+    # and third design points; docs/design-notes.md, known gaps.)
+    res = robustrel.analyze(sp.threedof_problem("accel_feedback_g200", "rms_displacement"),
+                            "sorm", seed=0)
+    likeliest = max(dp.probability for dp in table8["accel_feedback_g200"].design_points)
+    assert res.failure_probability >= likeliest
+    assert min(dp.beta for dp in res.design_points) == pytest.approx(2.247, abs=0.01)
