@@ -222,11 +222,30 @@ class FORMBackend(Backend):
         norms = np.linalg.norm(J0, axis=1)
         messages: list[str] = []
         lin = {}
+        # where a search starts: the mean, or for a component flat there (a kink of min(), a
+        # symmetric limit state) the lowest of its values one standard deviation out along the
+        # coordinate half-axes
+        start: dict[int, tuple[np.ndarray, float, np.ndarray]] = {}
+        flat = [j for j in comps if norms[j] == 0 or not np.isfinite(norms[j])]
+        if flat:
+            axes = np.vstack([np.eye(q), -np.eye(q)])
+            G1 = problem.g_u(axes)
         for j in comps:
-            if norms[j] == 0 or not np.isfinite(norms[j]):
+            if j in flat:
+                i = int(np.argmin(G1[:, j]))
+                gs, Js = problem.gradient_u(axes[i], step=opts.gradient_step, components=[j])
+                ng = float(np.linalg.norm(Js[0]))
+                if ng == 0 or not np.isfinite(ng):
+                    messages.append(f"component {j} ({problem.component_labels[j]}): zero "
+                                    "gradient at the mean and one standard deviation out, "
+                                    "not searched")
+                    continue
+                start[j] = (axes[i].copy(), float(gs[0]), Js[0])
+                lin[j] = abs(float(gs[0]) - float(Js[0] @ axes[i])) / ng
                 messages.append(f"component {j} ({problem.component_labels[j]}): zero gradient "
-                                "at the mean, not searched")
+                                f"at the mean; searched from u = {axes[i].tolist()}")
                 continue
+            start[j] = (np.zeros(q), float(g0[j]), J0[j])
             lin[j] = g0[j] / norms[j]
         order = sorted(lin, key=lambda j: abs(lin[j]))
         if self.max_components is not None:
@@ -250,7 +269,8 @@ class FORMBackend(Backend):
         for j in order:
             if far(j, abs(lin[j])):
                 continue
-            s = find_design_point(problem, j, np.zeros(q), g0[j], J0[j], max(abs(g0[j]), 1e-300),
+            u_s, g_s, J_s = start[j]
+            s = find_design_point(problem, j, u_s, g_s, J_s, max(abs(g0[j]), 1e-300),
                                   opts, max_iterations=self.screening_iterations, fallback=False,
                                   abandon_beyond=beyond())
             first[j] = s

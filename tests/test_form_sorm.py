@@ -329,3 +329,13 @@ def test_saddle_check_in_many_dimensions_uses_lanczos():
     (first, *_) = res.diagnostics["saddle_restarts"]
     assert first["kappa"] == pytest.approx(-0.5, abs=1e-2)
     assert res.n_evaluations < 100
+
+
+def test_component_flat_at_the_mean_is_searched_from_one_sigma_out():
+    # g = 3 - |u1| has zero (central-difference) gradient at the mean and two design points
+    space = ParameterSpace({"a": normal(0.0, 1.0), "b": normal(0.0, 1.0)})
+    ls = FunctionLimitState(lambda a, b: 3.0 - np.abs(a) + 0.0 * b, ["a", "b"])
+    res = analyze(ReliabilityProblem(space, ls), method="form")
+    assert res.failure_probability == pytest.approx(2 * stats.norm.sf(3.0), rel=1e-4)
+    assert sorted(round(dp.u[0], 3) for dp in res.design_points) == [-3.0, 3.0]
+    assert any("zero gradient at the mean; searched from" in m for m in res.messages)
