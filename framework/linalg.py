@@ -32,7 +32,9 @@ def threads() -> int:
     return max(1, n)
 
 
-_POOL: tuple[int, ThreadPoolExecutor] | None = None
+#: (workers, process id, pool): a forked child gets a pool of its own (its copy of the parent's
+#: has no threads behind it).
+_POOL: tuple[int, int, ThreadPoolExecutor] | None = None
 
 
 def map_chunks(fn: Callable[..., np.ndarray], *arrays: np.ndarray,
@@ -49,10 +51,10 @@ def map_chunks(fn: Callable[..., np.ndarray], *arrays: np.ndarray,
     if workers == 1:
         parts = [fn(*(a[i:i + chunk] for a in arrays)) for i in starts]
     else:
-        if _POOL is None or _POOL[0] != workers:
-            _POOL = (workers, ThreadPoolExecutor(max_workers=workers,
-                                                 thread_name_prefix="robustrel"))
-        parts = list(_POOL[1].map(lambda i: fn(*(a[i:i + chunk] for a in arrays)), starts))
+        if _POOL is None or _POOL[0] != workers or _POOL[1] != os.getpid():
+            _POOL = (workers, os.getpid(),
+                     ThreadPoolExecutor(max_workers=workers, thread_name_prefix="robustrel"))
+        parts = list(_POOL[2].map(lambda i: fn(*(a[i:i + chunk] for a in arrays)), starts))
     return np.concatenate(parts)
 
 #: The diagonalisation error grows like eps * cond(V)**2: above this the sample goes to SciPy.

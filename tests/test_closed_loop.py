@@ -340,3 +340,20 @@ def test_output_variance_batch_near_defective_accuracy():
     for i in range(len(A)):
         X = scipy.linalg.solve_continuous_lyapunov(A[i], -2 * np.pi * E[i] @ E[i].T)
         np.testing.assert_allclose(var[i, 0], C[i, 0] @ X @ C[i, 0], rtol=1e-8)
+
+
+def test_blocked_kernels_work_in_a_forked_child(monkeypatch):
+    # the parent's thread pool has no threads in a forked child: the child must make its own
+    import multiprocessing as mp
+
+    monkeypatch.setenv("ROBUSTREL_THREADS", "2")
+    A = np.random.default_rng(5).standard_normal((3000, 4, 4))
+    ref = map_chunks(lambda a: np.linalg.eigvals(a).real.max(axis=1), A)  # pool made here
+    ctx = mp.get_context("fork")
+    with ctx.Pool(1) as pool:
+        out = pool.apply_async(_child_kernel, (A,)).get(timeout=60)
+    np.testing.assert_array_equal(out, ref)
+
+
+def _child_kernel(A):
+    return map_chunks(lambda a: np.linalg.eigvals(a).real.max(axis=1), A)
