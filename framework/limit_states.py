@@ -180,7 +180,7 @@ class _LoopLimitState(LimitState):
         """Values and exact derivatives (see the subclasses), taken over blocks of points small
         enough that the ``2 P`` perturbed copies of each point's matrices stay within about
         32 MB (a 30-story loop: five points at a time)."""
-        N = len(next(iter(p.values())))
+        N = max(np.size(v) for v in p.values())
         size = max(1, int(_GRADIENT_BUDGET
                           // (len(self.parameter_names) * self.loop.n_states ** 2)))
         if N <= size:
@@ -471,7 +471,7 @@ class RMSResponse(_LoopLimitState):
         """Values and exact derivatives of ``ln(threshold / sigma)`` by one adjoint Lyapunov
         solve per point (zero derivative where the loop is unstable)."""
         keys = list(self.parameter_names)
-        N = len(next(iter(p.values())))
+        N = max(np.size(v) for v in p.values())
         q = {k: np.broadcast_to(np.asarray(p[k], dtype=float), (N,)) for k in keys}
         A, Q, c = self._pieces(q)
         finite = np.all(np.isfinite(A), axis=(1, 2))

@@ -37,7 +37,7 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
     of the batch go through it in one call.
     """
     base = {k: np.asarray(v, dtype=float) for k, v in p.items()}
-    N = len(next(iter(base.values())))
+    N = max(np.size(v) for v in base.values())
     P = len(names)
     if P == 0:
         return []

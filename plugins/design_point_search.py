@@ -66,6 +66,14 @@ def _checks(u: np.ndarray, g: float, grad: np.ndarray, g_scale: float) -> tuple[
     return residual, alignment
 
 
+def _step_to_radius(u: np.ndarray, d: np.ndarray, radius: float) -> float:
+    """Largest ``t`` with ``|u + t d| <= radius`` (0 if ``u`` is outside already)."""
+    a, b, c = float(d @ d), 2.0 * float(u @ d), float(u @ u) - radius * radius
+    if a == 0 or c > 0:
+        return 1.0 if a == 0 else 0.0
+    return float((-b + np.sqrt(max(b * b - 4.0 * a * c, 0.0))) / (2.0 * a))
+
+
 def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarray,
                       g0: float, grad0: np.ndarray, g_scale: float,
                       options: SearchOptions, *, max_iterations: int | None = None,
@@ -90,9 +98,11 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
         returned search holds the last iterate, from which a later call can resume.
     abandon_beyond : float
         Stop, before evaluating anything there, when the HL-RF step points beyond this
-        reliability index (the tangent plane at the current iterate puts the design point
-        there); the search is then marked ``abandoned``.  The caller passes the best index
-        found so far plus its window, so that no evaluations go to regions that cannot matter.
+        reliability index at two iterates in a row, or at one iterate already beyond it (the
+        tangent planes put the design point there); the search is then marked
+        ``abandoned``.  After one such step the line search starts at the limit's radius.
+        The caller passes the best index found so far plus its window, so that no
+        evaluations go to regions that cannot matter.
     avoid : list of (q,) arrays, optional
         Design points already known: a search whose iterate comes within 15 % of one's index
         of it, while the tangent plane there puts the design point no nearer the mean than 97 %
@@ -127,6 +137,7 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
     it = 0
     messages: list[str] = []
     stalled = outside = abandoned = False
+    over = 0
     for it in range(1, budget + 1):
         ng2 = float(grad @ grad)
         if ng2 == 0 or not np.isfinite(ng2):
@@ -141,15 +152,21 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
             break
         d = ((grad @ u - g) / ng2) * grad - u
         reach = float(np.linalg.norm(u + d))
-        if reach > abandon_beyond:
-            messages.append(f"abandoned: the tangent plane at |u| = {np.linalg.norm(u):.3g} "
-                            f"puts the design point at beta = {reach:.3g} > {abandon_beyond:.3g}")
+        over = over + 1 if reach > abandon_beyond else 0
+        # one overshooting tangent plane can be a wiggle (the step is then cut at the limit,
+        # below); two in a row, or one at an iterate already beyond the limit, are not
+        if over >= 2 or (over and float(np.linalg.norm(u)) > abandon_beyond):
+            messages.append(f"abandoned: the tangent planes at two iterates up to |u| = "
+                            f"{np.linalg.norm(u):.3g} put the design point at beta = "
+                            f"{reach:.3g} > {abandon_beyond:.3g}")
             abandoned = True
             break
         c = max(c, 2.0 * np.linalg.norm(u) / np.sqrt(ng2) + 10.0)
         merit = 0.5 * u @ u + c * abs(g)
         slope = u @ d + c * np.sign(g) * (grad @ d)
         t = 1.0
+        if over:  # the first trial no farther out than the limit
+            t = min(1.0, max(_step_to_radius(u, d, abandon_beyond), 1e-3))
         accepted = False
         for _ in range(30):
             trial = u + t * d
@@ -184,6 +201,8 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
                 messages.append(f"search left the physical domain at |u| = "
                                 f"{np.linalg.norm(u):.3g} ({', '.join(why)})")
                 outside = True
+                if not have and exact and trial_grad is not None:  # u's own (free) gradient
+                    g, grad = gt, trial_grad
                 break
         if have:
             pass

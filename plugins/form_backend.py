@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 from scipy import stats
-from scipy.sparse.linalg import LinearOperator, eigsh
+from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, eigsh
 
 from robustrel import (
     Backend,
@@ -371,8 +371,11 @@ class FORMBackend(Backend):
             return project((J[0, component] - grad) * (size / h)) / norm
 
         op = LinearOperator((q, q), matvec=matvec, dtype=float)
-        val, vec = eigsh(op, k=1, which="SA", tol=1e-2, maxiter=10 * q,
-                         v0=project(np.ones(q) / np.sqrt(q)))
+        v0 = project(np.random.default_rng(0).standard_normal(q))  # never the normal itself
+        try:
+            val, vec = eigsh(op, k=1, which="SA", tol=1e-2, maxiter=10 * q, v0=v0)
+        except (ArpackError, ArpackNoConvergence):  # take the whole Hessian instead
+            return principal_curvatures(grad, self._hessian(problem, u, component, grad))
         d = project(vec[:, 0])
         return val, (d / np.linalg.norm(d))[None, :]
 
@@ -390,6 +393,11 @@ class FORMBackend(Backend):
         for j, s in converged:
             beta = float(np.linalg.norm(s.u))
             if beta > best + self.window or beta == 0 or not np.all(np.isfinite(s.grad)):
+                continue
+            if g0[j] <= 0:
+                # the mean fails: the point belongs to the safe set, and several safe-set
+                # points do not combine as a union of failure half-spaces (the series system);
+                # such a component keeps its one point (docs/design-notes.md, known gaps)
                 continue
             if s.hessian is None and (self.needs_hessian or problem.n_random <= _FULL_HESSIAN_MAX
                                       or not problem.has_exact_gradient):
@@ -590,6 +598,11 @@ class FORMBackend(Backend):
                 start, g_s, J_s = pts[i], float(gs[0]), Js[0]
             s = find_design_point(problem, j, start, g_s, J_s, max(abs(g0[j]), 1e-300), opts,
                                   avoid=[o.u for jj, o in found if jj == j and o.converged])
+            if s.abandoned:
+                messages.append(f"directional check: the limit state fails at |u| = "
+                                f"{np.linalg.norm(pts[i]):.3g} for component {j}; the search "
+                                f"from there {s.messages[-1]}")
+                continue
             messages.append(
                 f"directional check: the limit state fails at |u| = {np.linalg.norm(pts[i]):.3g} "
                 f"< beta = {best:.4g} for component {j} ({problem.component_labels[j]}); searched "

@@ -102,10 +102,13 @@ def _paraboloid(beta: float, k: np.ndarray) -> tuple[float | None, str]:
     def log_h(c: float) -> float:
         return 0.5 * c * c - c * beta - 0.5 * float(np.sum(np.log1p(k * c))) - np.log(c)
 
-    # the saddle of log M(s) - s beta - log s on the real axis, bracketed inside (0, c_max)
-    hi = min(c_max * (1 - 1e-9), max(beta, 1.0) + 10.0)
-    c = float(optimize.minimize_scalar(log_h, bounds=(1e-8, hi), method="bounded",
-                                       options={"xatol": 1e-10}).x)
+    # the saddle of log M(s) - s beta - log s on the real axis (convex, +inf at both ends of
+    # (0, c_max)): its derivative c - beta - sum(kappa / (1 + kappa c)) / 2 - 1 / c vanishes
+    # below max(beta, 0) + sum(kappa_+) / 2 + 2
+    hi = min(c_max * (1 - 1e-9), max(beta, 0.0) + 0.5 * float(np.sum(k[k > 0])) + 2.0)
+    lo = min(1e-8, 0.5 * hi)
+    c = float(optimize.minimize_scalar(log_h, bounds=(lo, hi), method="bounded",
+                                       options={"xatol": 1e-12 * max(hi, 1.0)}).x)
     scale = log_h(c)
 
     def integrand(y: float) -> float:

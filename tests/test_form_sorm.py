@@ -282,10 +282,10 @@ def test_search_stops_where_it_would_find_a_known_point_again_or_leave_the_windo
     assert rejoin.abandoned and not rejoin.converged, rejoin.messages
     assert "rejoins the design point at beta = 3" in rejoin.messages[-1]
     assert n_rejoin < n_free
-    # the tangent plane at the start already puts the design point beyond 2.5: no evaluation
+    # the tangent planes put the design point beyond 2.5 at the start and at the next iterate
     far, n_far = run(abandon_beyond=2.5)
-    assert far.abandoned and n_far == 0, far.messages
-    assert "> 2.5" in far.messages[-1]
+    assert far.abandoned and 0 < n_far < n_free, far.messages
+    assert "two iterates" in far.messages[-1] and "> 2.5" in far.messages[-1]
 
 
 class _ExactParaboloid(LimitState):
@@ -339,3 +339,39 @@ def test_component_flat_at_the_mean_is_searched_from_one_sigma_out():
     assert res.failure_probability == pytest.approx(2 * stats.norm.sf(3.0), rel=1e-4)
     assert sorted(round(dp.u[0], 3) for dp in res.design_points) == [-3.0, 3.0]
     assert any("zero gradient at the mean; searched from" in m for m in res.messages)
+
+
+def test_one_overshooting_tangent_plane_does_not_drop_a_design_point_in_the_window():
+    # 'wavy' decreases monotonically to its root at beta 3.067 (inside 1 + window), but its
+    # tangent plane at one iterate points to beta 15.8 (review of issue 5's early stops)
+    space = ParameterSpace({"a": normal(0.0, 1.0), "b": normal(0.0, 1.0)})
+    ls = FunctionLimitState(lambda a, b: np.column_stack([1.0 - b, 3.0 - a - 0.45 * np.sin(2 * a)]),
+                            ["a", "b"], labels=["lin", "wavy"])
+    res = analyze(ReliabilityProblem(space, ls), method="form")
+    betas = {dp.label: dp.beta for dp in res.design_points}
+    assert betas["wavy"] == pytest.approx(3.0669, abs=1e-3)
+    assert res.failure_probability == pytest.approx(
+        1 - stats.norm.cdf(1.0) * stats.norm.cdf(3.0669389639798386), rel=1e-6)
+
+
+def test_lanczos_saddle_check_with_a_gradient_along_the_ones_vector():
+    # the gradient at the design point is parallel to (1, ..., 1): a start vector built from it
+    # would be zero after projection (ARPACK error -9)
+    q, s = 120, np.sqrt(120.0)
+
+    class Equal(_ExactParaboloid):
+        def evaluate(self, p):
+            U = self._u(p)
+            return (3.0 - U.sum(axis=1) / s - 0.4 * (U[:, 0] - U[:, 1]) ** 2)[:, None]
+
+        def gradient(self, p):
+            U = self._u(p)
+            G = np.full((len(U), 1, self.q), -1.0 / s)
+            d = 0.8 * (U[:, 0] - U[:, 1])
+            G[:, 0, 0] -= d
+            G[:, 0, 1] += d
+            return self.evaluate(p), G
+
+    space = ParameterSpace({f"u{i}": normal(0.0, 1.0) for i in range(q)})
+    res = analyze(ReliabilityProblem(space, Equal(np.zeros(q - 1))), method="form", n_probes=0)
+    assert min(dp.beta for dp in res.design_points) < 3.0  # left the saddle at beta 3
