@@ -14,8 +14,9 @@ import numpy as np
 
 from .closed_loop import ClosedLoop
 from .errors import ModelError
-from .linalg import ModeTracker, map_chunks, output_variance_batch, solve_lyapunov_batch
+from .linalg import ModeTracker, map_chunks, solve_lyapunov_batch
 from .response import check_spectral_density
+from .response import rms as response_rms
 from .sensitivities import eigenvalue_derivatives, matrix_derivatives, rms_variance_derivatives
 
 __all__ = ["FunctionLimitState", "LimitState", "RMSControl", "RMSResponse", "Stability"]
@@ -443,17 +444,7 @@ class RMSResponse(_LoopLimitState):
 
     def rms(self, p: Batch) -> np.ndarray:
         """RMS of the response (N,); inf where the loop is unstable."""
-        keys = list(p)
-        n = max(np.size(p[k]) for k in keys)
-        X = np.column_stack([np.broadcast_to(np.asarray(p[k], dtype=float), (n,)) for k in keys])
-
-        def block(xb: np.ndarray) -> np.ndarray:  # assembly and modal variance, by blocks
-            batch = self.loop.assemble(dict(zip(keys, xb.T, strict=True)))
-            S = check_spectral_density(self.spectral_density, batch.E.shape[2])
-            C = batch.output_map([self.output])
-            return np.sqrt(output_variance_batch(batch.A, batch.E, S, C)[:, 0])
-
-        return map_chunks(block, X)
+        return response_rms(self.loop, p, [self.output], self.spectral_density)[:, 0]
 
     def nested_failure_modes(self) -> LimitState | None:
         """The loop's :class:`Stability`: every unstable sample exceeds any RMS target."""

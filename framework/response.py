@@ -14,7 +14,7 @@ import numpy as np
 
 from .closed_loop import ClosedLoop, ClosedLoopBatch
 from .errors import ModelError
-from .linalg import output_variance_batch, solve_lyapunov_batch
+from .linalg import map_chunks, output_variance_batch, solve_lyapunov_batch
 
 __all__ = ["check_spectral_density", "rms", "stationary_covariance"]
 
@@ -74,9 +74,13 @@ def rms(loop: ClosedLoop, params: Mapping[str, Any], outputs: Sequence[str],
         RMS values; ``inf`` where the closed loop is unstable.
     """
     loop.check_outputs(outputs)
-    p = {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in params.items()}
-    n = max(len(v) for v in p.values())
-    p = {k: np.broadcast_to(v, (n,)) for k, v in p.items()}
-    batch = loop.assemble(p)
-    S = check_spectral_density(spectral_density, batch.E.shape[2])
-    return np.sqrt(output_variance_batch(batch.A, batch.E, S, batch.output_map(outputs)))
+    keys = list(params)
+    p = [np.atleast_1d(np.asarray(params[k], dtype=float)) for k in keys]
+    n = max(len(v) for v in p)
+    X = np.column_stack([np.broadcast_to(v, (n,)) for v in p])
+    def block(xb: np.ndarray) -> np.ndarray:  # assembly and modal variances, block by block
+        batch = loop.assemble(dict(zip(keys, xb.T, strict=True)))
+        S = check_spectral_density(spectral_density, batch.E.shape[2])
+        return np.sqrt(output_variance_batch(batch.A, batch.E, S, batch.output_map(outputs)))
+
+    return map_chunks(block, X)
