@@ -4,8 +4,8 @@ FORM searches a design point per limit-state component (for a stability limit st
 closed-loop mode), started at the mean and ordered by the linearised reliability index there, so
 that the search never follows the gradient of whichever mode happens to be least stable at the
 mean.  Coincident points are merged and the rest combined as a series system.  SORM adds the
-principal curvatures at each significant design point and the Breitung, Hohenbichler and Tvedt
-formulas.
+principal curvatures at each significant design point, the exact paraboloid integral and the
+Breitung, Hohenbichler and Tvedt formulas.
 """
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
 """The in-house SORM back-end (``"sorm"``): FORM, then curvatures at every significant design
-point and the Breitung, Hohenbichler and Tvedt formulas.  Registered by :mod:`form_sorm`."""
+point, the exact probability of the fitted paraboloid (the default) and the Breitung,
+Hohenbichler and Tvedt formulas.  Registered by :mod:`form_sorm`."""
 
 from __future__ import annotations
 
