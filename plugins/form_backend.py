@@ -90,6 +90,18 @@ def _crossing(problem: ReliabilityProblem, up: np.ndarray, j: int, g_mean: float
     return best
 
 
+def _report_restarts(key: str, origin: str, report: list[dict[str, Any]],
+                     extra: list[tuple[int, Search]], diag: dict[str, Any],
+                     messages: list[str]) -> list[tuple[int, Search]]:
+    """Record restarts in ``diag[key]``, say which found design points, return those."""
+    diag[key] = report
+    if extra:
+        messages.append(f"restarts from {origin} found further design points: beta = "
+                        + ", ".join(f"{np.linalg.norm(s.u):.4g} (component {j})"
+                                    for j, s in extra))
+    return extra
+
+
 @dataclass(frozen=True)
 class _AxisBatch:
     """The limit state at ``radius`` along the ``2 q`` coordinate half-axes, evaluated once for
@@ -421,12 +433,8 @@ class FORMBackend(Backend):
                                    "converged": s2.converged, "new": bool(new)})
                     if new:
                         extra.append((j, s2))
-        diag["saddle_restarts"] = report
-        if extra:
-            messages.append("restarts from saddle points of |u| found design points: beta = "
-                            + ", ".join(f"{np.linalg.norm(s.u):.4g} (component {j})"
-                                        for j, s in extra))
-        return extra
+        return _report_restarts("saddle_restarts", "saddle points of |u|", report, extra, diag,
+                                messages)
 
     def _probe_restarts(self, problem: ReliabilityProblem, found: list[tuple[int, Search]],
                         g0: np.ndarray, opts: SearchOptions, messages: list[str],
@@ -475,12 +483,7 @@ class FORMBackend(Backend):
                 if new:
                     known.append(s.u)
                     extra.append((j, s))
-        diag["probe_restarts"] = report
-        if extra:
-            messages.append("restarts from axis probes found further design points: beta = "
-                            + ", ".join(f"{np.linalg.norm(s.u):.4g} (component {j})"
-                                        for j, s in extra))
-        return extra
+        return _report_restarts("probe_restarts", "axis probes", report, extra, diag, messages)
 
     def _nested_probes(self, problem: ReliabilityProblem, found: list[tuple[int, Search]],
                        g0: np.ndarray, opts: SearchOptions, messages: list[str],
