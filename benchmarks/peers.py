@@ -21,10 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import statistics
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -32,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from machine_info import machine  # benchmarks/machine_info.py, next to this script
 from scipy import stats
 
 import robustrel
@@ -46,44 +44,6 @@ TABLES = {"stability": "table4_stability", "rms_displacement": "table5_rms_displ
           "rms_control": "table6_rms_control"}
 #: Relative tolerance on beta for an answer to count as right.
 RIGHT_TOLERANCE = 0.01
-
-
-def machine() -> dict[str, Any]:
-    """The machine and software the numbers were measured on.
-
-    Returns
-    -------
-    dict
-        CPU model, logical CPUs, Python, NumPy, SciPy and OpenTURNS versions, the robustrel
-        commit and the BLAS threading variables that were set.
-    """
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import scipy
-
-    try:
-        import openturns
-
-        ot_version = openturns.__version__
-    except ImportError:
-        ot_version = None
-    try:
-        here = Path(__file__).resolve().parent
-        commit = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=here,
-                                capture_output=True, text=True, check=False).stdout.strip()
-    except OSError:
-        commit = ""
-    env = {k: os.environ[k] for k in ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS",
-                                      "OMP_NUM_THREADS", "MKL_NUM_THREADS") if k in os.environ}
-    return {"cpu": cpu, "nproc": os.cpu_count(), "python": platform.python_version(),
-            "numpy": np.__version__, "scipy": scipy.__version__, "openturns": ot_version,
-            "robustrel_commit": commit or None, "environment": env}
 
 
 def have_openturns() -> bool:

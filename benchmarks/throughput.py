@@ -34,14 +34,13 @@ import argparse
 import contextlib
 import json
 import os
-import platform
-import subprocess
 import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from machine_info import machine  # benchmarks/machine_info.py, next to this script
 from scipy.optimize import brentq
 
 import robustrel as rr
@@ -63,38 +62,6 @@ FORM_CAPS = {"max_components": 2, "n_probes": 0, "n_directions": 0, "saddle_chec
 STORY = {"m": 5.6, "c": 2.6, "k": 5034.0}
 TAU = 0.020
 COV = 0.10
-
-
-def machine() -> dict[str, Any]:
-    """The machine and software the numbers were measured on.
-
-    Returns
-    -------
-    dict
-        CPU model, logical CPUs, Python, NumPy and SciPy versions, the robustrel commit and the
-        BLAS threading variables that were set.
-    """
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import scipy
-
-    try:
-        here = Path(__file__).resolve().parent
-        commit = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=here,
-                                capture_output=True, text=True, check=False).stdout.strip()
-    except OSError:
-        commit = ""
-    env = {k: os.environ[k] for k in ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS",
-                                      "OMP_NUM_THREADS", "MKL_NUM_THREADS") if k in os.environ}
-    return {"cpu": cpu, "nproc": os.cpu_count(), "python": platform.python_version(),
-            "numpy": np.__version__, "scipy": scipy.__version__,
-            "robustrel_commit": commit or None, "environment": env}
 
 
 def best_time(fn: Callable[[], Any], repeat: int) -> float:
