@@ -27,6 +27,13 @@ Batch = Mapping[str, np.ndarray]
 _GRADIENT_BUDGET = 2e6
 
 
+def _columns(p: Batch, keys: Sequence[str]) -> np.ndarray:
+    """The parameters ``keys`` of a batch as one (N, len(keys)) float array."""
+    cols = [np.asarray(p[k], dtype=float) for k in keys]
+    n = max(c.size for c in cols)
+    return np.column_stack([c if c.shape == (n,) else np.broadcast_to(c, (n,)) for c in cols])
+
+
 class LimitState(ABC):
     """A vectorised limit-state function ``g(x)`` with one or more series components."""
 
@@ -316,19 +323,22 @@ class Stability(_LoopLimitState):
     def _gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
         """Component values and their exact derivatives: for each point, the eigenvalue of the
         component's cluster with the largest real part is differentiated (simple-eigenvalue
-        formula, matrix derivatives of the assembly)."""
-        out, lam_t, lab_t, finite = self._track(p)
+        formula, matrix derivatives of the assembly).  One assembly of the points and their
+        perturbed copies serves the continuation's end point and the derivatives, and one
+        eigendecomposition its last step and the sensitivities."""
         keys = self._keys
-        P = len(keys)
-        grad = np.zeros((*out.shape, P))
+        X = _columns(p, keys)
+        pf = dict(zip(keys, X.T, strict=True))
+        (final,), derivs = matrix_derivatives(lambda q: (self.loop.assemble(q).A,), pf, keys,
+                                              with_base=True)
+        finite = np.flatnonzero(np.all(np.isfinite(final), axis=(1, 2)))
+        lam = V = None
         if finite.size:
-            pf = {k: np.broadcast_to(np.asarray(p[k], dtype=float),
-                                     (len(out),))[finite] for k in keys}
-            A = self.loop.assemble(pf).A
-            lam, V = np.linalg.eig(A)
-            dA = [d[0] for d in matrix_derivatives(lambda q: (self.loop.assemble(q).A,), pf,
-                                                   keys)]
-            dlam = eigenvalue_derivatives(lam, V, dA)  # (F, n, P)
+            lam, V = np.linalg.eig(final[finite])
+        out, lam_t, lab_t, finite = self._track(p, X=X, final=final, first=lam)
+        grad = np.zeros((*out.shape, len(keys)))
+        if finite.size:
+            dlam = eigenvalue_derivatives(lam, V, [d[0][finite] for d in derivs])  # (F, n, P)
             rows = np.arange(finite.size)
             for c in range(out.shape[1]):
                 re = np.where(lab_t == c, lam_t.real, -np.inf)
@@ -343,15 +353,19 @@ class Stability(_LoopLimitState):
                 self._cache = (*self._cache[:3], dlam_t[-m:])
         return out, grad
 
-    def _track(self, p: Batch) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _track(self, p: Batch, *, X: np.ndarray | None = None, final: np.ndarray | None = None,
+               first: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Component values, tracked eigenvalues and cluster labels of the finite samples, and
-        the indices of those samples."""
+        the indices of those samples.  ``X`` (N, P), the assembled matrices ``final`` and the
+        eigenvalues ``first`` of its finite ones are passed when the caller has them."""
         if self._tracker is None:
             raise ModelError("call prepare(nominal) first (ReliabilityProblem does)")
-        keys = self._keys = [k for k in self.loop.parameter_names]
-        X = np.column_stack([np.broadcast_to(np.asarray(p[k], dtype=float),
-                                             (len(next(iter(p.values())))),) for k in keys])
-        final = self.loop.assemble(dict(zip(keys, X.T, strict=True))).A
+        keys = self._keys
+        if X is None:
+            X = _columns(p, keys)
+        if final is None:
+            final = self.loop.assemble(dict(zip(keys, X.T, strict=True))).A
         finite = np.flatnonzero(np.all(np.isfinite(final), axis=(1, 2)))
         out = np.full((len(X), self._tracker.n_clusters), -np.inf)
         n = final.shape[1]
@@ -372,7 +386,8 @@ class Stability(_LoopLimitState):
                     A[part] = self.loop.assemble(dict(zip(keys, xt.T, strict=True))).A
                 return A
 
-            re, lam_t, lab_t, solves = self._tracker.track(matrices_at, state, velocity)
+            re, lam_t, lab_t, solves = self._tracker.track(matrices_at, state, velocity,
+                                                           first=first)
             out[finite] = -re
             self.extra_evaluations += solves - finite.size
             keep = slice(-self.cache_size, None)
@@ -462,16 +477,21 @@ class RMSResponse(_LoopLimitState):
         """Values and exact derivatives of ``ln(threshold / sigma)`` by one adjoint Lyapunov
         solve per point (zero derivative where the loop is unstable)."""
         keys = list(self.parameter_names)
-        N = max(np.size(v) for v in p.values())
-        q = {k: np.broadcast_to(np.asarray(p[k], dtype=float), (N,)) for k in keys}
-        A, Q, c = self._pieces(q)
+        xs = _columns(p, keys)
+        N = len(xs)
+        q = dict(zip(keys, xs.T, strict=True))
+        # one assembly of the points and their perturbed copies: values and derivatives
+        (A, Q, c), derivs = matrix_derivatives(self._pieces, q, keys, with_base=True)
         finite = np.all(np.isfinite(A), axis=(1, 2))
         X = np.full(A.shape, np.inf)
+        lam_all = np.zeros(A.shape[:2], dtype=complex)
+        V_all = np.zeros(A.shape, dtype=complex)
         if finite.any():
             lam, V = np.linalg.eig(A[finite])
             ok = lam.real.max(axis=1) < 0
             idx = np.flatnonzero(finite)[ok]
             if idx.size:
+                lam_all[idx], V_all[idx] = lam[ok], V[ok]
                 X[idx] = solve_lyapunov_batch(A[idx], Q[idx], eig=(lam[ok], V[ok]))
         stable = np.isfinite(X).all(axis=(1, 2))
         sigma = np.full(N, np.inf)
@@ -483,10 +503,9 @@ class RMSResponse(_LoopLimitState):
         grad = np.zeros((N, 1, len(keys)))
         s = np.flatnonzero(stable)
         if s.size:
-            qs = {k: v[s] for k, v in q.items()}
-            derivs = matrix_derivatives(self._pieces, qs, keys)
-            dvar = rms_variance_derivatives(A[s], X[s], c[s], [d[0] for d in derivs],
-                                            [d[1] for d in derivs], [d[2] for d in derivs])
+            dvar = rms_variance_derivatives(A[s], X[s], c[s], [d[0][s] for d in derivs],
+                                            [d[1][s] for d in derivs], [d[2][s] for d in derivs],
+                                            eig=(lam_all[s], V_all[s]))
             grad[s, 0, :] = -dvar / (2.0 * var[:, None])
         return g[:, None], grad
 

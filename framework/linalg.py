@@ -305,7 +305,8 @@ class ModeTracker:
         return labels, src, ratio
 
     def track(self, matrices_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
-              start: tuple[np.ndarray, np.ndarray], velocity: np.ndarray | None = None
+              start: tuple[np.ndarray, np.ndarray], velocity: np.ndarray | None = None,
+              first: np.ndarray | None = None
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
         """Carry eigenvalues along the paths ``A(t)`` and group them by cluster.
 
@@ -322,6 +323,10 @@ class ModeTracker:
             predictor of the first step; without it the first step predicts no motion.  With
             it the prediction error is of second order in the step, so far fewer steps are
             rejected.
+        first : ndarray (N, n), optional
+            The eigenvalues at ``t = 1`` when the caller has them already (a gradient needs
+            the eigenvectors there): the first step of every path tries ``t = 1``, and uses
+            these instead of solving again.  They count as solves all the same.
 
         Returns
         -------
@@ -340,7 +345,10 @@ class ModeTracker:
         solves = 0
         while active.size:
             t_try = np.minimum(1.0, t_prev[active] + step[active])
-            lam = np.linalg.eigvals(matrices_at(active, t_try))
+            if first is not None:  # the first round: every path tries t = 1
+                lam, first = np.asarray(first, dtype=complex), None
+            else:
+                lam = np.linalg.eigvals(matrices_at(active, t_try))
             solves += len(active)
             dt = t_try - t_prev[active]
             pred = lam_prev[active] + vel[active] * dt[:, None]

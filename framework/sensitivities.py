@@ -14,6 +14,7 @@ these for stacked matrices, so they are written here.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -28,26 +29,32 @@ _BLOCK = 64
 
 
 def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batch,
-                       names: Sequence[str], *, rel_step: float = 1e-6
-                       ) -> list[tuple[np.ndarray, ...]]:
+                       names: Sequence[str], *, rel_step: float = 1e-6,
+                       with_base: bool = False) -> Any:
     """Central differences of the arrays returned by ``build(p)`` for each parameter in ``names``.
 
     The step of parameter ``k`` is ``rel_step * max(|p_k|, 1e-3)`` per sample.  ``build`` must
     act sample by sample (as a closed-loop assembly does): all ``2 len(names)`` perturbed copies
     of the batch go through it in one call.
+
+    With ``with_base`` the unperturbed batch goes through the same call, and the result is
+    ``(build(p), derivatives)``: one assembly serves a value and its gradient.
     """
     base = {k: np.asarray(v, dtype=float) for k, v in p.items()}
     N = max(np.size(v) for v in base.values())
     P = len(names)
-    if P == 0:
+    if P == 0 and not with_base:
         return []
     steps = {n: rel_step * np.maximum(np.abs(base[n]), 1e-3) for n in names}
-    # copies ordered (parameter k, sign +/-, sample): 2 P N samples
-    big = {k: np.tile(np.broadcast_to(v, (N,)), 2 * P) for k, v in base.items()}
+    # copies ordered (base if asked,) (parameter k, sign +/-, sample): (2 P + b) N samples
+    b = 1 if with_base else 0
+    big = {k: np.tile(v if v.shape == (N,) else np.broadcast_to(v, (N,)), 2 * P + b)
+           for k, v in base.items()}
     for k, n in enumerate(names):
-        big[n][2 * k * N:(2 * k + 1) * N] += steps[n]
-        big[n][(2 * k + 1) * N:(2 * k + 2) * N] -= steps[n]
-    total = 2 * P * N
+        lo = (2 * k + b) * N
+        big[n][lo:lo + N] += steps[n]
+        big[n][lo + N:lo + 2 * N] -= steps[n]
+    total = (2 * P + b) * N
     first = build({k: v[:_BLOCK] for k, v in big.items()})
     arrays = [np.empty((total, *f.shape[1:]), dtype=f.dtype) for f in first]
     for arr, f in zip(arrays, first, strict=True):
@@ -56,12 +63,15 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
         for arr, f in zip(arrays, build({k: v[i:i + _BLOCK] for k, v in big.items()}),
                           strict=True):
             arr[i:i + len(f)] = f
-    h2 = 2.0 * np.stack([np.broadcast_to(steps[n], (N,)) for n in names])  # (P, N)
     diffs = []
-    for arr in arrays:
-        a4 = arr.reshape(P, 2, N, *arr.shape[1:])
-        diffs.append((a4[:, 0] - a4[:, 1]) / h2.reshape(P, N, *(1,) * (arr.ndim - 1)))
+    if P:
+        h2 = 2.0 * np.stack([np.broadcast_to(steps[n], (N,)) for n in names])  # (P, N)
+        for arr in arrays:
+            a4 = arr[b * N:].reshape(P, 2, N, *arr.shape[1:])
+            diffs.append((a4[:, 0] - a4[:, 1]) / h2.reshape(P, N, *(1,) * (arr.ndim - 1)))
     out = [tuple(d[k] for d in diffs) for k in range(P)]
+    if with_base:
+        return tuple(arr[:N] for arr in arrays), out
     return out
 
 
@@ -82,11 +92,22 @@ def eigenvalue_derivatives(lam: np.ndarray, V: np.ndarray,
 
 def rms_variance_derivatives(A: np.ndarray, X: np.ndarray, c: np.ndarray,
                              dA: Sequence[np.ndarray], dQ: Sequence[np.ndarray],
-                             dc: Sequence[np.ndarray]) -> np.ndarray:
+                             dc: Sequence[np.ndarray],
+                             eig: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """``d (c X c^T) / d p`` (N, P) for stable ``A`` (N, n, n), covariance ``X``, output row
-    ``c`` (N, n) and the derivatives of ``A``, of the excitation term ``Q`` and of ``c``."""
+    ``c`` (N, n) and the derivatives of ``A``, of the excitation term ``Q`` and of ``c``.
+    ``eig = np.linalg.eig(A)``, when the caller has it, spares the adjoint solve its own
+    eigendecomposition (``A^T`` has the eigenvalues of ``A`` and the rows of ``V^-1`` as
+    eigenvectors)."""
     cc = c[:, :, None] * c[:, None, :]
-    L = solve_lyapunov_batch(np.swapaxes(A, 1, 2), cc)
+    adj = None
+    if eig is not None:
+        lam, V = eig
+        with np.errstate(all="ignore"):
+            W = np.swapaxes(np.linalg.inv(V), 1, 2)
+        if np.all(np.isfinite(W)):
+            adj = (lam, W)
+    L = solve_lyapunov_batch(np.swapaxes(A, 1, 2), cc, eig=adj)
     cols = []
     for dAk, dQk, dck in zip(dA, dQ, dc, strict=True):
         M = dAk @ X
