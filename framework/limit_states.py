@@ -230,6 +230,7 @@ class Stability(_LoopLimitState):
         self._nominal: dict[str, float] = {}
         self._keys: list[str] = list(loop.parameter_names)
         self._cache: tuple[np.ndarray, ...] | None = None
+        self._fresh = np.zeros(0, dtype=int)  # rows of the last batch just cached
         self.cache_size = 64
 
     def prepare(self, nominal: Mapping[str, float]) -> None:
@@ -346,11 +347,13 @@ class Stability(_LoopLimitState):
                 target = lam_t[rows, k_t]
                 k = np.abs(lam - target[:, None]).argmin(axis=1)
                 grad[finite, c, :] = -dlam[rows, k, :].real
-            if self._cache is not None:  # sensitivities of the cached points, for predictors
-                order = np.abs(lam_t[:, :, None] - lam[:, None, :]).argmin(axis=2)
-                dlam_t = np.take_along_axis(dlam, order[:, :, None], axis=1)
-                m = len(self._cache[0])
-                self._cache = (*self._cache[:3], dlam_t[-m:])
+            clean = self._fresh
+            if self._cache is not None and clean.size:  # the sensitivities of the points
+                order = np.abs(lam_t[clean, :, None] - lam[clean, None, :]).argmin(axis=2)
+                dlam_t = np.take_along_axis(dlam[clean], order[:, :, None], axis=1)
+                Cd = self._cache[3].copy()
+                Cd[len(Cd) - clean.size:] = dlam_t  # just cached, the last rows
+                self._cache = (*self._cache[:3], Cd)
         return out, grad
 
     def _track(self, p: Batch, *, X: np.ndarray | None = None, final: np.ndarray | None = None,
@@ -386,14 +389,22 @@ class Stability(_LoopLimitState):
                     A[part] = self.loop.assemble(dict(zip(keys, xt.T, strict=True))).A
                 return A
 
-            re, lam_t, lab_t, solves = self._tracker.track(matrices_at, state, velocity,
-                                                           first=first)
+            re, lam_t, lab_t, solves, forced = self._tracker.track(matrices_at, state,
+                                                                   velocity, first=first)
             out[finite] = -re
             self.extra_evaluations += solves - finite.size
-            keep = slice(-self.cache_size, None)
-            # without sensitivities a cached point predicts no motion (gradient() adds them)
-            self._cache = (Xf[keep].copy(), lam_t[keep], lab_t[keep],
-                           np.zeros((len(Xf[keep]), n, len(keys)), dtype=complex))
+            # warm starts only from points whose labels are certain: the latest of them are
+            # kept, without sensitivities (a cached point then predicts no motion) until
+            # gradient() adds them
+            clean = np.flatnonzero(~forced)[-self.cache_size:]
+            self._fresh = clean
+            if clean.size:
+                new = (Xf[clean], lam_t[clean], lab_t[clean],
+                       np.zeros((clean.size, n, len(keys)), dtype=complex))
+                if self._cache is not None:
+                    new = tuple(np.concatenate([old, add])[-self.cache_size:]
+                                for old, add in zip(self._cache, new, strict=True))
+                self._cache = new
         return out, lam_t, lab_t, finite
 
     def evaluate_system(self, p: Batch) -> np.ndarray:

@@ -307,7 +307,7 @@ class ModeTracker:
     def track(self, matrices_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
               start: tuple[np.ndarray, np.ndarray], velocity: np.ndarray | None = None,
               first: np.ndarray | None = None
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray]:
         """Carry eigenvalues along the paths ``A(t)`` and group them by cluster.
 
         Parameters
@@ -333,6 +333,9 @@ class ModeTracker:
         max_real : (N, n_clusters) largest real part per cluster at ``t = 1``.
         eigenvalues, labels : the states at ``t = 1`` (to start later paths from).
         n_solves : int, eigenvalue problems solved.
+        forced : (N,) bool, paths on which a step was accepted only because the halvings ran
+            out (two clusters came too close to tell apart): their labels may be swapped, so
+            they should not start later paths.
         """
         lam_prev, lab_prev = (a.copy() for a in start)
         N = len(lam_prev)
@@ -343,6 +346,7 @@ class ModeTracker:
         halvings = np.zeros(N, dtype=int)
         active = np.arange(N)
         solves = 0
+        forced = np.zeros(N, dtype=bool)
         while active.size:
             t_try = np.minimum(1.0, t_prev[active] + step[active])
             if first is not None:  # the first round: every path tries t = 1
@@ -353,7 +357,9 @@ class ModeTracker:
             dt = t_try - t_prev[active]
             pred = lam_prev[active] + vel[active] * dt[:, None]
             labels, src, ratio = self._match(lam_prev[active], lab_prev[active], lam, pred)
-            ok = (ratio <= self.max_move) | (halvings[active] >= self.max_halvings)
+            clear = ratio <= self.max_move
+            ok = clear | (halvings[active] >= self.max_halvings)
+            forced[active[ok & ~clear]] = True
             acc = active[ok]
             rows = np.arange(ok.sum())[:, None]
             before = lam_prev[acc][rows, src[ok]]
@@ -368,4 +374,4 @@ class ModeTracker:
         out = np.full((N, self.n_clusters), -np.inf)
         for c in range(self.n_clusters):
             out[:, c] = np.where(lab_prev == c, lam_prev.real, -np.inf).max(axis=1)
-        return out, lam_prev, lab_prev, solves
+        return out, lam_prev, lab_prev, solves, forced
