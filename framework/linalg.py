@@ -237,7 +237,7 @@ class ModeTracker:
 
     def __init__(self, A0: np.ndarray, *, cluster_tolerance: float = 0.05,
                  max_move: float = 0.4, max_halvings: int = 10) -> None:
-        lam0 = np.linalg.eigvals(np.asarray(A0, dtype=float))
+        lam0 = np.linalg.eigvals(np.asarray(A0, dtype=float)).astype(complex)  # real if all are
         self.eigenvalues = lam0
         self.clusters = _clusters(lam0, cluster_tolerance)
         self.n = len(lam0)

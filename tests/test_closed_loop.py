@@ -20,7 +20,12 @@ from robustrel import (
     rms,
 )
 from robustrel.examples import spencer1994 as sp
-from robustrel.linalg import map_chunks, output_variance_batch, solve_lyapunov_batch
+from robustrel.linalg import (
+    ModeTracker,
+    map_chunks,
+    output_variance_batch,
+    solve_lyapunov_batch,
+)
 
 
 @pytest.fixture(scope="module")
@@ -125,6 +130,61 @@ def test_stability_components_agree_with_system_value(means):
         hand = np.linalg.eigvals(_hand_lqr_loop(p)[0])
         assert gsys[i] == pytest.approx(-hand.real.max(), rel=1e-8)
     assert gsys[2] < 0 < gsys[0]  # tau at +3.5 std destabilises the LQR loop
+
+
+def _diagonal_paths(depth: np.ndarray):
+    """``matrices_at`` of paths ``diag(-1 - 4 depth t (1 - t) - t / 2, -3)``: the first
+    eigenvalue dips towards the second, to ``-1.25 - depth`` at ``t = 1/2``, and comes back
+    to -1.5."""
+
+    def matrices_at(idx, t):
+        d = -1.0 - 4.0 * depth[idx] * t * (1.0 - t) - 0.5 * t
+        return np.stack([np.diag([a, -3.0]) for a in d])
+
+    return matrices_at
+
+
+def test_mode_tracker_flags_paths_through_a_collision():
+    tracker = ModeTracker(np.diag([-1.0, -3.0]))
+    assert tracker.n_clusters == 2
+    # path 0 touches the other eigenvalue at t = 1/2, path 1 stays well apart
+    depth = np.array([1.75, 0.5])
+    start = tracker.start_states(2)
+    paths = _diagonal_paths(depth)
+    velocity = np.column_stack([-4.0 * depth - 0.5, np.zeros(2)])  # d lambda / dt at t = 0
+    out, _, _, solves, forced = tracker.track(paths, start, velocity)
+    assert forced.tolist() == [True, False]
+    assert solves > 2
+    np.testing.assert_allclose(out[1], [-1.5, -3.0])
+    # handing over the end points' eigenvalues gives the same answer and the same count
+    first = np.linalg.eigvals(paths(np.arange(2), np.ones(2)))
+    again = tracker.track(paths, start, velocity, first=first)
+    np.testing.assert_allclose(again[0], out)
+    assert again[3] == solves and again[4].tolist() == forced.tolist()
+
+
+def test_stability_warm_starts_only_from_certain_labels(means, monkeypatch):
+    ls = Stability(sp.sdof_loop("kalman"))
+    ReliabilityProblem(sp.sdof_space(), ls)  # prepares the tracker
+    seen = []
+    track = ModeTracker.track
+
+    def spy(self, *args, **kwargs):
+        res = track(self, *args, **kwargs)
+        seen.append(res[4])
+        return res
+
+    monkeypatch.setattr(ModeTracker, "track", spy)
+    space = sp.sdof_space()
+    u = np.random.default_rng(3).standard_normal((200, space.n_random)) * 4.0
+    x = space.to_physical(u)
+    ls.evaluate(space.as_mapping(x))
+    forced = seen[-1]
+    assert forced.any() and not forced.all()  # this cloud has both kinds of path
+    cached = ls._cache[0]
+    columns = np.column_stack([x[:, space.names.index(k)] for k in ls.parameter_names])
+    kept = columns[~forced][-ls.cache_size:]
+    np.testing.assert_array_equal(cached, kept)
 
 
 # ---------------------------------------------------------------------------------- Lyapunov
