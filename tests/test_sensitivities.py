@@ -45,3 +45,22 @@ def test_exact_gradient_in_u_space_and_counted_once():
     fd = np.array([(problem.g_u((u + h * e)[None])[0] - problem.g_u((u - h * e)[None])[0])
                    / (2 * h) for e in np.eye(4)]).T
     np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-9)
+
+
+def test_matrix_derivatives_with_the_base_batch():
+    from robustrel.sensitivities import matrix_derivatives
+
+    problem = sp.sdof_problem("kalman", "stability")
+    loop = problem.limit_state.loop
+    u = np.random.default_rng(2).standard_normal((4, problem.n_random))
+    p = problem.space.as_mapping(problem.space.to_physical(u))
+    names = list(loop.parameter_names)
+
+    def build(q):
+        return (loop.assemble(q).A,)
+
+    plain = matrix_derivatives(build, p, names)
+    (base,), derivs = matrix_derivatives(build, p, names, with_base=True)
+    np.testing.assert_array_equal(base, build(p)[0])
+    for a, b in zip(plain, derivs, strict=True):
+        np.testing.assert_allclose(a[0], b[0], rtol=0, atol=0)
