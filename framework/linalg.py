@@ -341,6 +341,15 @@ class ModeTracker:
         N = len(lam_prev)
         vel = (np.zeros_like(lam_prev) if velocity is None  # d lambda / dt (predictor)
                else np.array(velocity, dtype=complex))
+        if N == 1:  # one path (a design-point search): the same steps without batch indexing
+            lam1, lab1, solves, forced1 = self._track_one(
+                matrices_at, lam_prev[0], lab_prev[0], vel[0],
+                None if first is None else np.asarray(first, dtype=complex)[0])
+            lam_prev, lab_prev = lam1[None, :], lab1[None, :]
+            out = np.full((1, self.n_clusters), -np.inf)
+            for c in range(self.n_clusters):
+                out[0, c] = np.where(lab1 == c, lam1.real, -np.inf).max()
+            return out, lam_prev, lab_prev, solves, np.array([forced1])
         t_prev = np.zeros(N)
         step = np.ones(N)
         halvings = np.zeros(N, dtype=int)
@@ -375,3 +384,31 @@ class ModeTracker:
         for c in range(self.n_clusters):
             out[:, c] = np.where(lab_prev == c, lam_prev.real, -np.inf).max(axis=1)
         return out, lam_prev, lab_prev, solves, forced
+
+    def _track_one(self, matrices_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                   lam_prev: np.ndarray, lab_prev: np.ndarray, vel: np.ndarray,
+                   first: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, int, bool]:
+        """:meth:`track` for one path: the eigenvalues (n,) and labels at ``t = 1``, the
+        solves and whether a step was forced."""
+        index = np.zeros(1, dtype=int)
+        t_prev, step, halvings, solves, forced = 0.0, 1.0, 0, 0, False
+        while t_prev < 1.0:
+            t_try = min(1.0, t_prev + step)
+            if first is not None:
+                lam, first = first, None
+            else:
+                lam = np.linalg.eigvals(matrices_at(index, np.array([t_try])))[0]
+            solves += 1
+            dt = t_try - t_prev
+            labels, src, ratio = self._match(lam_prev[None], lab_prev[None], lam[None],
+                                             (lam_prev + vel * dt)[None])
+            clear = bool(ratio[0] <= self.max_move)
+            if clear or halvings >= self.max_halvings:
+                forced = forced or not clear
+                vel = (lam - lam_prev[src[0]]) / dt
+                lam_prev, lab_prev = lam.astype(complex), labels[0]
+                t_prev, step = t_try, min(2.0 * step, 1.0)
+            else:
+                step *= 0.5
+                halvings += 1
+        return lam_prev, lab_prev, solves, forced
