@@ -150,12 +150,13 @@ class ClosedLoop:
         ncl = n + nq + nk
         sz, sq, sk = slice(0, n), slice(n, n + nq), slice(n + nq, ncl)
         # u = L^{-1} (Dq Dk Cy z + Cq q + Dq Ck xk),  L = I - Dq Dk Dy
-        L = np.eye(r) - Dq @ Dk @ Dy
+        DqDk = Dq @ Dk
         rhs = np.zeros((N, r, ncl))
-        rhs[:, :, sz] = Dq @ Dk @ Cy
+        rhs[:, :, sz] = DqDk @ Cy
         rhs[:, :, sq] = Cq
         rhs[:, :, sk] = Dq @ Ck
-        U = np.linalg.solve(L, rhs)
+        # no feedthrough from the actuator to the sensors (displacement, velocity): L = I
+        U = np.linalg.solve(np.eye(r) - DqDk @ Dy, rhs) if Dy.any() else rhs
         Y = Dy @ U
         Y[:, :, sz] += Cy
         Uc = Dk @ Y

@@ -129,17 +129,21 @@ class ShearBuilding(Structure):
         return self._outputs
 
     def _stack(self, p: Batch, names: Sequence[str]) -> np.ndarray:
-        missing = [n for n in names if n not in p]
-        if missing:
+        try:
+            cols = [np.asarray(p[n], dtype=float) for n in names]
+        except KeyError:
+            missing = [n for n in names if n not in p]
             raise ModelError(
                 f"{self!r} needs parameters {missing}; add them to the ParameterSpace "
                 "(deterministic(value) for fixed ones)"
-            )
-        return np.column_stack([np.asarray(p[n], dtype=float) for n in names])
+            ) from None
+        return cols[0].reshape(-1, 1) if len(cols) == 1 else np.column_stack(cols)
 
     def _story_matrix(self, vals: np.ndarray) -> np.ndarray:
         """Tridiagonal shear-frame matrix from story values (N, n)."""
         N, n = vals.shape
+        if n == 1:
+            return vals[:, :, None].copy()
         K = np.zeros((N, n, n))
         idx = np.arange(n)
         K[:, idx, idx] = vals
