@@ -249,6 +249,8 @@ class Stability(_LoopLimitState):
             labels.append(f"mode {k}: lambda = " + ", ".join(parts))
         self._tracker, self._labels = tracker, tuple(labels)
         self._nominal = {k: float(nominal[k]) for k in self._keys}
+        self._x0 = np.array([self._nominal[k] for k in self._keys])
+        self._scale = np.where(self._x0 != 0, np.abs(self._x0), 1.0)
         self._cache = None
         # eigenvalue sensitivities at the mean: the predictor of paths that start there
         self._dlam0 = self._tracked_derivatives(self._one(self._nominal), lam[None, :])[0]
@@ -299,20 +301,21 @@ class Stability(_LoopLimitState):
         whenever the continuation accepts its steps), and the predicted ``d lambda / d t`` at
         the start (zero where the start's sensitivities are not known)."""
         assert self._tracker is not None
-        x0 = np.array([self._nominal[k] for k in self._keys])
-        scale = np.where(x0 != 0, np.abs(x0), 1.0)
+        x0, scale = self._x0, self._scale
         starts = np.broadcast_to(x0, X.shape).copy()
         lam, lab = self._tracker.start_states(len(X))
         dlam = np.broadcast_to(self._dlam0, (len(X), *self._dlam0.shape)).copy()
         if self._cache is not None:
             CX, Clam, Clab, Cd = self._cache
-            d = np.linalg.norm((X[:, None, :] - CX[None]) / scale, axis=2)  # (N, cache)
-            d0 = np.linalg.norm((X - x0) / scale, axis=1)
+            Xs = X / scale
+            d = ((Xs[:, None, :] - CX[None] / scale) ** 2).sum(axis=2)  # (N, cache), squared
+            d0 = ((Xs - x0 / scale) ** 2).sum(axis=1)
             near = d.argmin(axis=1)
             use = d[np.arange(len(X)), near] < d0
-            starts[use] = CX[near[use]]
-            lam[use], lab[use] = Clam[near[use]], Clab[near[use]]
-            dlam[use] = Cd[near[use]]
+            if use.any():
+                starts[use] = CX[near[use]]
+                lam[use], lab[use] = Clam[near[use]], Clab[near[use]]
+                dlam[use] = Cd[near[use]]
         velocity = np.einsum("bnp,bp->bn", dlam, X - starts)
         return starts, (lam, lab), velocity
 

@@ -26,6 +26,9 @@ Batch = Mapping[str, np.ndarray]
 
 #: Perturbed copies assembled per call by :func:`matrix_derivatives`.
 _BLOCK = 64
+#: Loops up to this many states take every parameter's eigenvalue derivative in one product;
+#: larger ones go parameter by parameter over the non-zero rows of dA/dp.
+_SMALL_LOOP = 24
 
 
 def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batch,
@@ -40,20 +43,23 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
     With ``with_base`` the unperturbed batch goes through the same call, and the result is
     ``(build(p), derivatives)``: one assembly serves a value and its gradient.
     """
-    base = {k: np.asarray(v, dtype=float) for k, v in p.items()}
-    N = max(np.size(v) for v in base.values())
+    keys = list(p)
+    cols = [np.asarray(p[k], dtype=float) for k in keys]
+    N = max(c.size for c in cols)
     P = len(names)
     if P == 0 and not with_base:
         return []
-    steps = {n: rel_step * np.maximum(np.abs(base[n]), 1e-3) for n in names}
+    X = np.column_stack([c if c.shape == (N,) else np.broadcast_to(c, (N,)) for c in cols])
+    where = [keys.index(n) for n in names]
+    steps = rel_step * np.maximum(np.abs(X[:, where]), 1e-3)  # (N, P)
     # copies ordered (base if asked,) (parameter k, sign +/-, sample): (2 P + b) N samples
     b = 1 if with_base else 0
-    big = {k: np.tile(v if v.shape == (N,) else np.broadcast_to(v, (N,)), 2 * P + b)
-           for k, v in base.items()}
-    for k, n in enumerate(names):
-        lo = (2 * k + b) * N
-        big[n][lo:lo + N] += steps[n]
-        big[n][lo + N:lo + 2 * N] -= steps[n]
+    Xb = np.tile(X, (2 * P + b, 1)).reshape(2 * P + b, N, len(keys))
+    for k, c in enumerate(where):
+        Xb[2 * k + b, :, c] += steps[:, k]
+        Xb[2 * k + b + 1, :, c] -= steps[:, k]
+    Xb = Xb.reshape(-1, len(keys))
+    big = {k: Xb[:, i] for i, k in enumerate(keys)}
     total = (2 * P + b) * N
     first = build({k: v[:_BLOCK] for k, v in big.items()})
     arrays = [np.empty((total, *f.shape[1:]), dtype=f.dtype) for f in first]
@@ -65,7 +71,7 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
             arr[i:i + len(f)] = f
     diffs = []
     if P:
-        h2 = 2.0 * np.stack([np.broadcast_to(steps[n], (N,)) for n in names])  # (P, N)
+        h2 = 2.0 * steps.T  # (P, N)
         for arr in arrays:
             a4 = arr[b * N:].reshape(P, 2, N, *arr.shape[1:])
             diffs.append((a4[:, 0] - a4[:, 1]) / h2.reshape(P, N, *(1,) * (arr.ndim - 1)))
@@ -80,6 +86,12 @@ def eigenvalue_derivatives(lam: np.ndarray, V: np.ndarray,
     """``d lambda / d p`` (N, n, P) for eigenvalues ``lam`` (N, n), eigenvectors ``V`` (N, n, n)
     and matrix derivatives ``dA[k]`` (N, n, n) of P parameters."""
     W = np.linalg.inv(V)
+    n = lam.shape[1]
+    if n <= _SMALL_LOOP and len(dA):
+        # small loops: every parameter in one product (Python overhead dominates there)
+        D = np.stack(dA, axis=1)  # (N, P, n, n)
+        WdA = W[:, None] @ D  # (N, P, n, n)
+        return np.einsum("bpkl,blk->bkp", WdA, V)
     out = np.empty((*lam.shape, len(dA)), dtype=complex)
     for p, d in enumerate(dA):
         # only the rows of dA/dp that are not zero anywhere in the batch contribute (a story

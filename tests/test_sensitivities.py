@@ -64,3 +64,20 @@ def test_matrix_derivatives_with_the_base_batch():
     np.testing.assert_array_equal(base, build(p)[0])
     for a, b in zip(plain, derivs, strict=True):
         np.testing.assert_allclose(a[0], b[0], rtol=0, atol=0)
+
+
+def test_eigenvalue_derivatives_small_and_large_loop_paths_agree(monkeypatch):
+    import robustrel.sensitivities as sens
+
+    rng = np.random.default_rng(4)
+    A = rng.standard_normal((3, 7, 7))
+    dA = [rng.standard_normal((3, 7, 7)) * (rng.random((1, 7, 1)) < 0.5) for _ in range(4)]
+    lam, V = np.linalg.eig(A)
+    small = sens.eigenvalue_derivatives(lam, V, dA)
+    monkeypatch.setattr(sens, "_SMALL_LOOP", 0)
+    rows = sens.eigenvalue_derivatives(lam, V, dA)
+    np.testing.assert_allclose(small, rows, rtol=1e-12, atol=1e-12)
+    # and against the definition w_k dA v_k
+    W = np.linalg.inv(V)
+    k = 2
+    np.testing.assert_allclose(small[1, k, 3], W[1, k] @ dA[3][1] @ V[1, :, k], rtol=1e-12)
