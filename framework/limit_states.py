@@ -343,17 +343,16 @@ class Stability(_LoopLimitState):
         grad = np.zeros((*out.shape, len(keys)))
         if finite.size:
             dlam = eigenvalue_derivatives(lam, V, [d[0][finite] for d in derivs])  # (F, n, P)
-            rows = np.arange(finite.size)
-            for c in range(out.shape[1]):
-                re = np.where(lab_t == c, lam_t.real, -np.inf)
-                k_t = re.argmax(axis=1)
-                target = lam_t[rows, k_t]
-                k = np.abs(lam - target[:, None]).argmin(axis=1)
-                grad[finite, c, :] = -dlam[rows, k, :].real
+            # the continuation ends on the eigenvalues handed to it (lam), in their order
+            rows = np.arange(finite.size)[:, None]
+            clusters = np.arange(out.shape[1])[None, :, None]
+            # per cluster, the eigenvalue with the largest real part: (F, clusters)
+            k = np.where(lab_t[:, None, :] == clusters, lam_t.real[:, None, :],
+                         -np.inf).argmax(axis=2)
+            grad[finite] = -dlam[rows, k, :].real
             clean = self._fresh
             if self._cache is not None and clean.size:  # the sensitivities of the points
-                order = np.abs(lam_t[clean, :, None] - lam[clean, None, :]).argmin(axis=2)
-                dlam_t = np.take_along_axis(dlam[clean], order[:, :, None], axis=1)
+                dlam_t = dlam[clean]
                 Cd = self._cache[3].copy()
                 Cd[len(Cd) - clean.size:] = dlam_t  # just cached, the last rows
                 self._cache = (*self._cache[:3], Cd)

@@ -325,8 +325,9 @@ class ModeTracker:
             rejected.
         first : ndarray (N, n), optional
             The eigenvalues at ``t = 1`` when the caller has them already (a gradient needs
-            the eigenvectors there): the first step of every path tries ``t = 1``, and uses
-            these instead of solving again.  They count as solves all the same.
+            the eigenvectors there): every step to ``t = 1`` uses them instead of solving
+            again (they count as one solve per path), so the eigenvalues returned are these,
+            in their order.
 
         Returns
         -------
@@ -356,13 +357,22 @@ class ModeTracker:
         active = np.arange(N)
         solves = 0
         forced = np.zeros(N, dtype=bool)
+        if first is not None:
+            first = np.asarray(first, dtype=complex)
+            unused = np.ones(N, dtype=bool)  # counted as a solve when first used
         while active.size:
             t_try = np.minimum(1.0, t_prev[active] + step[active])
-            if first is not None:  # the first round: every path tries t = 1
-                lam, first = np.asarray(first, dtype=complex), None
-            else:
+            if first is None:
                 lam = np.linalg.eigvals(matrices_at(active, t_try))
-            solves += len(active)
+                solves += len(active)
+            else:  # steps to t = 1 take the eigenvalues handed over, the others are solved
+                end = t_try >= 1.0
+                lam = np.empty((len(active), self.n), dtype=complex)
+                lam[end] = first[active[end]]
+                if not end.all():
+                    lam[~end] = np.linalg.eigvals(matrices_at(active[~end], t_try[~end]))
+                solves += int((~end).sum() + unused[active[end]].sum())
+                unused[active[end]] = False
             dt = t_try - t_prev[active]
             pred = lam_prev[active] + vel[active] * dt[:, None]
             labels, src, ratio = self._match(lam_prev[active], lab_prev[active], lam, pred)
@@ -392,13 +402,16 @@ class ModeTracker:
         solves and whether a step was forced."""
         index = np.zeros(1, dtype=int)
         t_prev, step, halvings, solves, forced = 0.0, 1.0, 0, 0, False
+        unused = first is not None
         while t_prev < 1.0:
             t_try = min(1.0, t_prev + step)
-            if first is not None:
-                lam, first = first, None
+            if first is not None and t_try >= 1.0:
+                lam = first
+                solves += int(unused)
+                unused = False
             else:
                 lam = np.linalg.eigvals(matrices_at(index, np.array([t_try])))[0]
-            solves += 1
+                solves += 1
             dt = t_try - t_prev
             labels, src, ratio = self._match(lam_prev[None], lab_prev[None], lam[None],
                                              (lam_prev + vel * dt)[None])

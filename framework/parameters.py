@@ -404,12 +404,14 @@ class ParameterSpace:
             return z
         return np.linalg.solve(self._cholesky, z.T).T
 
-    def jacobian_x_u(self, u: Any) -> np.ndarray:
-        """d x / d u at points u, shape (N, n_parameters, n_random) (zero rows for fixed ones)."""
+    def jacobian_x_u(self, u: Any, x: np.ndarray | None = None) -> np.ndarray:
+        """d x / d u at points u, shape (N, n_parameters, n_random) (zero rows for fixed ones);
+        ``x = to_physical(u)`` when the caller has it."""
         u = self._as_u(u)
         z = u if self._cholesky is None else u @ self._cholesky.T
         dxdz = np.zeros((u.shape[0], self.n_parameters, self.n_random))
-        x = self.to_physical(u)
+        if x is None:
+            x = self.to_physical(u)
         j = 0
         for i, p in enumerate(self.parameters):
             if p.is_random:

@@ -151,13 +151,12 @@ class ReliabilityProblem:
         ls.extra_evaluations = 0
         if np.isnan(g).any() or np.isnan(G).any():
             raise ModelError(f"limit state {ls.name!r} produced NaN")
-        order = [list(ls.parameter_names).index(n) if n in ls.parameter_names else -1
-                 for n in self.space.names]
+        names = list(ls.parameter_names)
         Gx = np.zeros((*g.shape, self.space.n_parameters))
-        for i, k in enumerate(order):
-            if k >= 0:
-                Gx[:, :, i] = G[:, :, k]
-        return g, Gx @ self.space.jacobian_x_u(u)
+        for i, n in enumerate(self.space.names):
+            if n in names:
+                Gx[:, :, i] = G[:, :, names.index(n)]
+        return g, Gx @ self.space.jacobian_x_u(u, x)
 
     def gradient_u(self, u: Any, *, step: float = 1e-5,
                    components: Any = None) -> tuple[np.ndarray, np.ndarray]:

@@ -156,11 +156,17 @@ def test_mode_tracker_flags_paths_through_a_collision():
     assert forced.tolist() == [True, False]
     assert solves > 2
     np.testing.assert_allclose(out[1], [-1.5, -3.0])
-    # handing over the end points' eigenvalues gives the same answer and the same count
+    # handing over the end points' eigenvalues gives the same answer, ends on exactly those
+    # eigenvalues, and spares the solves of later tries at t = 1 of paths whose first step
+    # failed
     first = np.linalg.eigvals(paths(np.arange(2), np.ones(2)))
     again = tracker.track(paths, start, velocity, first=first)
     np.testing.assert_allclose(again[0], out)
-    assert again[3] == solves and again[4].tolist() == forced.tolist()
+    np.testing.assert_array_equal(again[1], first)
+    assert 2 <= again[3] < solves and again[4].tolist() == forced.tolist()
+    one = tracker.track(paths, (start[0][:1], start[1][:1]), velocity[:1], first=first[:1])
+    np.testing.assert_array_equal(one[1], first[:1])
+    assert one[4].tolist() == [True]
 
 
 def test_stability_warm_starts_only_from_certain_labels(means, monkeypatch):
