@@ -25,6 +25,9 @@ Batch = Mapping[str, np.ndarray]
 
 #: Matrix entries (all points, all 2 P perturbed copies) one exact-gradient block may hold.
 _GRADIENT_BUDGET = 2e6
+#: Eigenvalue sensitivities (points x states x parameters) the continuation's warm-start cache
+#: may hold.
+_CACHE_ENTRIES = 2e5
 
 
 def _columns(p: Batch, keys: Sequence[str]) -> np.ndarray:
@@ -398,13 +401,16 @@ class Stability(_LoopLimitState):
             # warm starts only from points whose labels are certain: the latest of them are
             # kept, without sensitivities (a cached point then predicts no motion) until
             # gradient() adds them
-            clean = np.flatnonzero(~forced)[-self.cache_size:]
+            # (at most _CACHE_ENTRIES sensitivities: a 100-story loop keeps three points)
+            size = max(1, min(self.cache_size, int(_CACHE_ENTRIES // (n * len(keys)))))
+            clean = np.flatnonzero(~forced)[-size:]
             self._fresh = clean
             if clean.size:
                 new = (Xf[clean], lam_t[clean], lab_t[clean],
                        np.zeros((clean.size, n, len(keys)), dtype=complex))
                 if self._cache is not None:
-                    new = tuple(np.concatenate([old, add])[-self.cache_size:]
+                    new = tuple(np.concatenate([old[-(size - clean.size):] if size > clean.size
+                                                else old[:0], add])
                                 for old, add in zip(self._cache, new, strict=True))
                 self._cache = new
         return out, lam_t, lab_t, finite
