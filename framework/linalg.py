@@ -297,8 +297,11 @@ class ModeTracker:
             i, j = np.divmod(flat, n)
             labels[rows, i] = lab_prev[rows, j]
             src[rows, i] = j
-            with np.errstate(divide="ignore", invalid="ignore"):
-                r = np.where(np.isfinite(sep[rows, j]), D[rows, i, j] / sep[rows, j], 0.0)
+            s_j, d_ij = sep[rows, j], D[rows, i, j]
+            with np.errstate(divide="ignore", invalid="ignore"):  # as the one-path branch:
+                r = np.where(np.isfinite(s_j),  # coinciding clusters: 0 if nothing moved
+                             np.where(s_j > 0, d_ij / s_j, np.where(d_ij > 0, np.inf, 0.0)),
+                             0.0)
             ratio = np.maximum(ratio, r)
             Dk[rows, i, :] = np.inf
             Dk[rows, :, j] = np.inf
@@ -338,7 +341,7 @@ class ModeTracker:
             out (two clusters came too close to tell apart): their labels may be swapped, so
             they should not start later paths.
         """
-        lam_prev, lab_prev = (a.copy() for a in start)
+        lam_prev, lab_prev = np.array(start[0], dtype=complex), np.array(start[1])
         N = len(lam_prev)
         vel = (np.zeros_like(lam_prev) if velocity is None  # d lambda / dt (predictor)
                else np.array(velocity, dtype=complex))

@@ -74,10 +74,11 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
         h2 = 2.0 * steps.T  # (P, N)
         for arr in arrays:
             a4 = arr[b * N:].reshape(P, 2, N, *arr.shape[1:])
-            diffs.append((a4[:, 0] - a4[:, 1]) / h2.reshape(P, N, *(1,) * (arr.ndim - 1)))
+            with np.errstate(invalid="ignore"):  # copies of non-finite samples: never read
+                diffs.append((a4[:, 0] - a4[:, 1]) / h2.reshape(P, N, *(1,) * (arr.ndim - 1)))
     out = [tuple(d[k] for d in diffs) for k in range(P)]
     if with_base:
-        return tuple(arr[:N] for arr in arrays), out
+        return tuple(arr[:N].copy() for arr in arrays), out  # the copies' memory goes
     return out
 
 
@@ -91,7 +92,7 @@ def eigenvalue_derivatives(lam: np.ndarray, V: np.ndarray,
         # small loops: every parameter in one product (Python overhead dominates there)
         D = np.stack(dA, axis=1)  # (N, P, n, n)
         WdA = W[:, None] @ D  # (N, P, n, n)
-        return np.einsum("bpkl,blk->bkp", WdA, V)
+        return np.einsum("bpkl,blk->bkp", WdA, V).astype(complex, copy=False)  # V may be real
     out = np.empty((*lam.shape, len(dA)), dtype=complex)
     for p, d in enumerate(dA):
         # only the rows of dA/dp that are not zero anywhere in the batch contribute (a story

@@ -169,6 +169,34 @@ def test_mode_tracker_flags_paths_through_a_collision():
     assert one[4].tolist() == [True]
 
 
+def test_mode_tracker_one_path_decides_as_the_batch():
+    # a complex pair forming from a real start (the start's dtype is real), and the
+    # touching path of the test above: one path at a time and all together agree
+    tracker = ModeTracker(np.diag([-1.0, -3.0]))
+
+    def rotating(idx, t):
+        return np.stack([[[-1.0 - tt, 3.0 * tt], [-3.0 * tt, -3.0 + tt]] for tt in t])
+
+    for paths, vel in ((rotating, None),
+                       (_diagonal_paths(np.array([1.75, 0.5, 1.0])),
+                        np.column_stack([-4.0 * np.array([1.75, 0.5, 1.0]) - 0.5, np.zeros(3)]))):
+        m = 3
+        start = (np.array([[-1.0, -3.0]] * m), np.array([[0, 1]] * m))
+        batch = tracker.track(paths, start, vel)
+        total = 0
+        for i in range(m):
+            def one(idx, t, i=i, paths=paths):
+                return paths(np.full(len(idx), i), t)
+            single = tracker.track(one, (start[0][i:i + 1], start[1][i:i + 1]),
+                                   None if vel is None else vel[i:i + 1])
+            np.testing.assert_array_equal(single[1][0], batch[1][i])
+            np.testing.assert_array_equal(single[2][0], batch[2][i])
+            assert single[4][0] == batch[4][i]
+            total += single[3]
+        assert total == batch[3]
+        assert np.iscomplexobj(batch[1])
+
+
 def test_stability_warm_starts_only_from_certain_labels(means, monkeypatch):
     ls = Stability(sp.sdof_loop("kalman"))
     ReliabilityProblem(sp.sdof_space(), ls)  # prepares the tracker
@@ -191,6 +219,20 @@ def test_stability_warm_starts_only_from_certain_labels(means, monkeypatch):
     columns = np.column_stack([x[:, space.names.index(k)] for k in ls.parameter_names])
     kept = columns[~forced][-ls.cache_size:]
     np.testing.assert_array_equal(cached, kept)
+    # later calls add their clean points to the latest ones, sensitivities aligned with them
+    ls.cache_size = 10
+    more = space.to_physical(u[:3] * 0.1)
+    ls.gradient(space.as_mapping(more))
+    cached_x, _, _, cached_d = ls._cache
+    assert len(cached_x) == 10
+    cols = np.column_stack([more[:, space.names.index(k)] for k in ls.parameter_names])
+    np.testing.assert_array_equal(cached_x[-3:], cols)  # near the mean: clean paths
+    np.testing.assert_array_equal(cached_x[:7], kept[-7:])
+    for i in range(3):
+        q = {k: cols[i:i + 1, j] for j, k in enumerate(ls.parameter_names)}
+        ref = ls._tracked_derivatives(q, ls._cache[1][7 + i][None])[0]
+        np.testing.assert_allclose(cached_d[7 + i], ref, rtol=1e-9, atol=1e-9)
+    assert not np.any(cached_d[:7])  # cached by evaluate(): no sensitivities
 
 
 # ---------------------------------------------------------------------------------- Lyapunov

@@ -81,3 +81,7 @@ def test_eigenvalue_derivatives_small_and_large_loop_paths_agree(monkeypatch):
     W = np.linalg.inv(V)
     k = 2
     np.testing.assert_allclose(small[1, k, 3], W[1, k] @ dA[3][1] @ V[1, :, k], rtol=1e-12)
+    # real eigenvalues only (real eigenvectors): still complex derivatives
+    sym = A + np.swapaxes(A, 1, 2)
+    lam_r, V_r = np.linalg.eig(sym)
+    assert np.iscomplexobj(sens.eigenvalue_derivatives(lam_r, V_r, dA))
