@@ -232,7 +232,10 @@ class ModeTracker:
         Largest accepted move of an eigenvalue in one step, relative to its separation from the
         other clusters.
     max_halvings : int
-        Smallest step is ``2**-max_halvings``; a step that small is accepted as it is.
+        Rejected steps a path may have in all (a step is halved after each, doubled after each
+        accepted one); after that its steps are accepted as they are, the smallest being at
+        least ``2**-max_halvings``, and the path is flagged as forced.  A budget per path, not
+        a smallest step: it bounds the cost of a path through several close approaches.
     """
 
     def __init__(self, A0: np.ndarray, *, cluster_tolerance: float = 0.05,
