@@ -28,6 +28,9 @@ _GRADIENT_BUDGET = 2e6
 #: Eigenvalue sensitivities (points x states x parameters) the continuation's warm-start cache
 #: may hold.
 _CACHE_ENTRIES = 2e5
+#: How many times nearer than any certain start a point with uncertain labels must be to start
+#: a continuation path.
+_FORCED_REACH = 4.0
 
 
 def _columns(p: Batch, keys: Sequence[str]) -> np.ndarray:
@@ -298,20 +301,28 @@ class Stability(_LoopLimitState):
 
         return map_chunks(block, X)
 
-    def _anchors(self, X: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...], np.ndarray]:
+    def _anchors(self, X: np.ndarray
+                 ) -> tuple[np.ndarray, tuple[np.ndarray, ...], np.ndarray, np.ndarray]:
         """Start of each continuation path: the nominal point, or the nearest point tracked
         before when that is nearer (a warm start; labels are unambiguous along either path
-        whenever the continuation accepts its steps), and the predicted ``d lambda / d t`` at
-        the start (zero where the start's sensitivities are not known)."""
+        whenever the continuation accepts its steps), the predicted ``d lambda / d t`` at the
+        start (zero where the start's sensitivities are not known), and whether the start's
+        labels are uncertain.  A point whose labels are uncertain (its path was forced, or
+        started from such a point) starts a path only when it is ``_FORCED_REACH`` times
+        nearer than any certain start: a close neighbour (a difference stencil, a converging
+        iterate) then costs one solve, while a distant point goes back to a certain start
+        instead of inheriting a label that may be swapped."""
         assert self._tracker is not None
         x0, scale = self._x0, self._scale
         starts = np.broadcast_to(x0, X.shape).copy()
         lam, lab = self._tracker.start_states(len(X))
         dlam = np.broadcast_to(self._dlam0, (len(X), *self._dlam0.shape)).copy()
+        uncertain = np.zeros(len(X), dtype=bool)
         if self._cache is not None:
-            CX, Clam, Clab, Cd = self._cache
+            CX, Clam, Clab, Cd, Cforced = self._cache
             Xs = X / scale
             d = ((Xs[:, None, :] - CX[None] / scale) ** 2).sum(axis=2)  # (N, cache), squared
+            d = np.where(Cforced[None, :], _FORCED_REACH ** 2 * d, d)
             d0 = ((Xs - x0 / scale) ** 2).sum(axis=1)
             near = d.argmin(axis=1)
             use = d[np.arange(len(X)), near] < d0
@@ -319,8 +330,9 @@ class Stability(_LoopLimitState):
                 starts[use] = CX[near[use]]
                 lam[use], lab[use] = Clam[near[use]], Clab[near[use]]
                 dlam[use] = Cd[near[use]]
+                uncertain[use] = Cforced[near[use]]
         velocity = np.einsum("bnp,bp->bn", dlam, X - starts)
-        return starts, (lam, lab), velocity
+        return starts, (lam, lab), velocity, uncertain
 
     def evaluate(self, p: Batch) -> np.ndarray:
         return self._track(p)[0]
@@ -353,12 +365,12 @@ class Stability(_LoopLimitState):
             k = np.where(lab_t[:, None, :] == clusters, lam_t.real[:, None, :],
                          -np.inf).argmax(axis=2)
             grad[finite] = -dlam[rows, k, :].real
-            clean = self._fresh
-            if self._cache is not None and clean.size:  # the sensitivities of the points
-                dlam_t = dlam[clean]
+            fresh = self._fresh
+            if self._cache is not None and fresh.size:  # the sensitivities of the points
+                dlam_t = dlam[fresh]
                 Cd = self._cache[3].copy()
-                Cd[len(Cd) - clean.size:] = dlam_t  # just cached, the last rows
-                self._cache = (*self._cache[:3], Cd)
+                Cd[len(Cd) - fresh.size:] = dlam_t  # just cached, the last rows
+                self._cache = (*self._cache[:3], Cd, self._cache[4])
         return out, grad
 
     def _track(self, p: Batch, *, X: np.ndarray | None = None, final: np.ndarray | None = None,
@@ -381,7 +393,7 @@ class Stability(_LoopLimitState):
         lab_t = np.zeros((finite.size, n), dtype=int)
         if finite.size:
             Xf = X[finite]
-            starts, state, velocity = self._anchors(Xf)
+            starts, state, velocity, uncertain = self._anchors(Xf)
 
             def matrices_at(idx: np.ndarray, t: np.ndarray) -> np.ndarray:
                 A = np.empty((len(idx), *final.shape[1:]))
@@ -398,21 +410,19 @@ class Stability(_LoopLimitState):
                                                                    velocity, first=first)
             out[finite] = -re
             self.extra_evaluations += solves - finite.size
-            # warm starts only from points whose labels are certain: the latest of them are
-            # kept, without sensitivities (a cached point then predicts no motion) until
-            # gradient() adds them
-            # (at most _CACHE_ENTRIES sensitivities: a 100-story loop keeps three points)
+            # the latest points are kept as starts of later paths, with whether their labels
+            # are uncertain, and without sensitivities (a cached point then predicts no
+            # motion) until gradient() adds them; at most _CACHE_ENTRIES sensitivities (a
+            # 100-story loop keeps three points)
             size = max(1, min(self.cache_size, int(_CACHE_ENTRIES // (n * len(keys)))))
-            clean = np.flatnonzero(~forced)[-size:]
-            self._fresh = clean
-            if clean.size:
-                new = (Xf[clean], lam_t[clean], lab_t[clean],
-                       np.zeros((clean.size, n, len(keys)), dtype=complex))
-                if self._cache is not None:
-                    new = tuple(np.concatenate([old[-(size - clean.size):] if size > clean.size
-                                                else old[:0], add])
-                                for old, add in zip(self._cache, new, strict=True))
-                self._cache = new
+            keep = np.arange(finite.size)[-size:]
+            self._fresh = keep
+            new = (Xf[keep], lam_t[keep], lab_t[keep],
+                   np.zeros((keep.size, n, len(keys)), dtype=complex), (forced | uncertain)[keep])
+            if self._cache is not None and size > keep.size:
+                new = tuple(np.concatenate([old[-(size - keep.size):], add])
+                            for old, add in zip(self._cache, new, strict=True))
+            self._cache = new
         return out, lam_t, lab_t, finite
 
     def evaluate_system(self, p: Batch) -> np.ndarray:

@@ -58,6 +58,8 @@ def _union(b: np.ndarray, R: np.ndarray) -> float:
     p_i = stats.norm.sf(b)
     total = float(p_i[0])
     for i in range(1, len(b)):
+        if p_i[i] == 0:  # beyond double precision (beta > 38): adds nothing representable
+            continue
         idx = [i, *range(i)]
         sign = np.ones(i + 1)
         sign[0] = -1.0  # -Z_i <= -beta_i  <=>  Z_i >= beta_i
@@ -115,7 +117,8 @@ def series_system(betas: Any, alphas: Any) -> SeriesSystem:
     P2 = np.zeros((m, m))
     for i in range(m):
         for j in range(i):
-            P2[i, j] = _bivariate_tail(b[i], b[j], R[i, j])
+            # (a tail below a zero marginal, beta > 38, is zero too)
+            P2[i, j] = _bivariate_tail(b[i], b[j], R[i, j]) if p_i[i] > 0 else 0.0
     lower = p_i[0] + sum(max(0.0, p_i[i] - P2[i, :i].sum()) for i in range(1, m))
     upper = p_i.sum() - sum(P2[i, :i].max() for i in range(1, m))
     inv = np.argsort(order)

@@ -197,7 +197,9 @@ def test_mode_tracker_one_path_decides_as_the_batch():
         assert np.iscomplexobj(batch[1])
 
 
-def test_stability_warm_starts_only_from_certain_labels(means, monkeypatch):
+def test_stability_warm_starts_from_uncertain_labels_only_close_by(means, monkeypatch):
+    import robustrel.limit_states as lsmod
+
     ls = Stability(sp.sdof_loop("kalman"))
     ReliabilityProblem(sp.sdof_space(), ls)  # prepares the tracker
     seen = []
@@ -215,24 +217,45 @@ def test_stability_warm_starts_only_from_certain_labels(means, monkeypatch):
     ls.evaluate(space.as_mapping(x))
     forced = seen[-1]
     assert forced.any() and not forced.all()  # this cloud has both kinds of path
-    cached = ls._cache[0]
     columns = np.column_stack([x[:, space.names.index(k)] for k in ls.parameter_names])
-    kept = columns[~forced][-ls.cache_size:]
-    np.testing.assert_array_equal(cached, kept)
-    # later calls add their clean points to the latest ones, sensitivities aligned with them
+    cached_x, _, _, cached_d, uncertain = ls._cache
+    np.testing.assert_array_equal(cached_x, columns[-ls.cache_size:])
+    np.testing.assert_array_equal(uncertain, forced[-ls.cache_size:])
+    assert not np.any(cached_d)  # cached by evaluate(): no sensitivities yet
+    # an uncertain point starts a path only when four times nearer than any certain start
+    i = int(np.flatnonzero(uncertain)[0])
+    x0, scale = ls._x0, ls._scale
+    d_nominal = np.linalg.norm((cached_x[i] - x0) / scale)
+    others = np.delete(np.arange(len(cached_x)), i)
+
+    def anchor(point):
+        start = ls._anchors(point[None, :])
+        return start[0][0], bool(start[3][0])
+
+    close = cached_x[i] + 0.01 * (x0 - cached_x[i])  # 1 % of the way back to the mean
+    d_other = np.linalg.norm((cached_x[others] - close) / scale, axis=1).min()
+    assert 0.01 * d_nominal * lsmod._FORCED_REACH < min(0.99 * d_nominal, d_other)
+    s0, inherited = anchor(close)
+    np.testing.assert_array_equal(s0, cached_x[i])
+    assert inherited  # and the new point's labels are uncertain in turn
+    far = cached_x[i] + 0.5 * (x0 - cached_x[i])  # half-way: 2x nearer than the mean only
+    s0, inherited = anchor(far)
+    assert not (np.array_equal(s0, cached_x[i]))
+    # later calls add their points to the latest ones, sensitivities aligned with them
     ls.cache_size = 10
     more = space.to_physical(u[:3] * 0.1)
     ls.gradient(space.as_mapping(more))
-    cached_x, _, _, cached_d = ls._cache
+    cached_x, _, _, cached_d, uncertain = ls._cache
     assert len(cached_x) == 10
     cols = np.column_stack([more[:, space.names.index(k)] for k in ls.parameter_names])
-    np.testing.assert_array_equal(cached_x[-3:], cols)  # near the mean: clean paths
-    np.testing.assert_array_equal(cached_x[:7], kept[-7:])
+    np.testing.assert_array_equal(cached_x[-3:], cols)
+    np.testing.assert_array_equal(cached_x[:7], columns[-7:])
+    assert not uncertain[-3:].any()  # near the mean: clean paths
     for i in range(3):
         q = {k: cols[i:i + 1, j] for j, k in enumerate(ls.parameter_names)}
         ref = ls._tracked_derivatives(q, ls._cache[1][7 + i][None])[0]
         np.testing.assert_allclose(cached_d[7 + i], ref, rtol=1e-9, atol=1e-9)
-    assert not np.any(cached_d[:7])  # cached by evaluate(): no sensitivities
+    assert not np.any(cached_d[:7])
 
 
 # ---------------------------------------------------------------------------------- Lyapunov

@@ -44,3 +44,17 @@ def test_system_direction_matches_a_finite_difference_of_the_exact_probability()
         grad.append((up - dn) / (2 * h))
     grad = np.array(grad)
     np.testing.assert_allclose(r.alpha, grad / np.linalg.norm(grad), atol=2e-3)
+
+
+def test_a_component_beyond_double_precision_adds_nothing_and_no_warning():
+    import warnings
+
+    a = np.eye(3) + 0.1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no NaN inside the multinormal integral
+        far = series_system([1.2, 2.0, 102.0], a)
+    near = series_system([1.2, 2.0], a[:2])
+    assert far.probability == pytest.approx(near.probability, rel=1e-12)
+    assert far.lower_bound == pytest.approx(near.lower_bound, rel=1e-12)
+    assert far.upper_bound == pytest.approx(near.upper_bound, rel=1e-12)
+    assert far.correlation.shape == (3, 3)
