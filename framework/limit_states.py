@@ -211,7 +211,8 @@ class Stability(_LoopLimitState):
     """Probability of instability: one component ``-Re lambda`` per closed-loop mode.
 
     Components follow the nominal modes (a real eigenvalue or a complex-conjugate pair), tracked
-    by eigenvector projection (:class:`~robustrel.linalg.ModeTracker`); a pair's component is
+    by eigenvalue continuation from the mean or from a nearby point tracked before
+    (:class:`~robustrel.linalg.ModeTracker`); a pair's component is
     ``-max(Re lambda)`` over the pair, so a pair that splits into two real eigenvalues is still
     covered.  Modes whose nominal eigenvalues lie within ``cluster_tolerance * |lambda|`` of each
     other are one component, since their identities swap under small perturbations.  The system

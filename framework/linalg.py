@@ -341,8 +341,9 @@ class ModeTracker:
         eigenvalues, labels : the states at ``t = 1`` (to start later paths from).
         n_solves : int, eigenvalue problems solved.
         forced : (N,) bool, paths on which a step was accepted only because the halvings ran
-            out (two clusters came too close to tell apart): their labels may be swapped, so
-            they should not start later paths.
+            out (two clusters came too close to tell apart): their labels may be swapped
+            (:class:`~robustrel.limit_states.Stability` starts later paths from such a point
+            only when it is close by).
         """
         lam_prev, lab_prev = np.array(start[0], dtype=complex), np.array(start[1])
         N = len(lam_prev)
