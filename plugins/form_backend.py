@@ -276,11 +276,14 @@ class FORMBackend(Backend):
                 return True
             return False
 
-        # phase 1: a short HL-RF run on every candidate component, nearest (linearised) first
+        # phase 1: a short HL-RF run on every candidate component, nearest (linearised) first.
+        # None is skipped for its linearised index: the tangent plane at the mean can put a
+        # design point far beyond where it is (a mode of the five-story LQG loop of the tests:
+        # 8.97 at the mean, a design point at 1.36; the three-story gamma-200 acceleration
+        # loop's mode 2: 14.7 and 2.75), so only the search itself, stopped by
+        # ``abandon_beyond``, rules a component out
         first: dict[int, Search] = {}
         for j in order:
-            if far(j, abs(lin[j])):
-                continue
             u_s, g_s, J_s = start[j]
             s = find_design_point(problem, j, u_s, g_s, J_s, max(abs(g0[j]), 1e-300),
                                   opts, max_iterations=self.screening_iterations, fallback=False,

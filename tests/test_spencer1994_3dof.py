@@ -87,6 +87,12 @@ def test_five_story_building_with_lqg_stability():
     dp = res.design_points[0]
     lam = np.linalg.eigvals(loop.assemble(space.as_mapping(dp.x[None, :])).A[0])
     assert abs(lam.real.max()) < 1e-4  # the design point is on the stability boundary
+    # the 11.5 Hz mode has a design point at beta 1.364 although its linearised index at the
+    # mean is 8.97: a search pruned by that index misses it, and the series probability
+    # falls to 0.155 against crude Monte Carlo's 0.195 (1e5 samples, 95 % CI 0.193-0.198)
+    mode3 = [d.beta for d in res.design_points if d.label.startswith("mode 3:")]
+    assert any(abs(b - 1.364) < 0.01 for b in mode3), mode3
+    assert 0.17 < res.failure_probability < 0.26
 
 
 def test_rms_failure_of_gamma200_accel_loop_contains_its_likeliest_instability(table8):
