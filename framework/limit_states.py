@@ -262,13 +262,15 @@ class Stability(_LoopLimitState):
         # eigenvalue sensitivities at the mean: the predictor of paths that start there
         self._dlam0 = self._tracked_derivatives(self._one(self._nominal), lam[None, :])[0]
 
+    def _matrices(self, q: Batch) -> tuple[np.ndarray]:
+        """The closed-loop state matrices of a batch (what the stability sensitivities need)."""
+        return (self.loop.assemble(q).A,)
+
     def _tracked_derivatives(self, p: Batch, lam_t: np.ndarray) -> np.ndarray:
         """``d lambda / d x`` (N, n, P) of the eigenvalues ``lam_t`` (N, n), in their order."""
-        A = self.loop.assemble(p).A
+        (A,), derivs = matrix_derivatives(self._matrices, p, self._keys, with_base=True)
         lam, V = np.linalg.eig(A)
-        dA = [d[0] for d in matrix_derivatives(lambda q: (self.loop.assemble(q).A,), p,
-                                               self._keys)]
-        dlam = eigenvalue_derivatives(lam, V, dA)
+        dlam = eigenvalue_derivatives(lam, V, [d[0] for d in derivs])
         k = np.abs(lam_t[:, :, None] - lam[:, None, :]).argmin(axis=2)
         return np.take_along_axis(dlam, k[:, :, None], axis=1)
 
@@ -349,8 +351,7 @@ class Stability(_LoopLimitState):
         keys = self._keys
         X = _columns(p, keys)
         pf = dict(zip(keys, X.T, strict=True))
-        (final,), derivs = matrix_derivatives(lambda q: (self.loop.assemble(q).A,), pf, keys,
-                                              with_base=True)
+        (final,), derivs = matrix_derivatives(self._matrices, pf, keys, with_base=True)
         finite = np.flatnonzero(np.all(np.isfinite(final), axis=(1, 2)))
         lam = V = None
         if finite.size:
