@@ -11,13 +11,15 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from .closed_loop import ClosedLoop
 from .errors import ModelError
 from .linalg import ModeTracker, map_chunks, solve_lyapunov_batch
 from .response import check_spectral_density
 from .response import rms as response_rms
-from .sensitivities import eigenvalue_derivatives, matrix_derivatives, rms_variance_derivatives
+from .sensitivities import (eigenvalue_derivatives, matrix_derivatives, modal_variance_gradient,
+                            rms_variance_derivatives)
 
 __all__ = ["FunctionLimitState", "LimitState", "RMSControl", "RMSResponse", "Stability"]
 
@@ -483,6 +485,9 @@ class RMSResponse(_LoopLimitState):
         self.threshold = float(threshold)
         self.spectral_density = spectral_density
         self.name = f"rms_{output}"
+        #: diagonal of the similarity that balances the nominal state matrix (set by prepare):
+        #: the coordinates of the modal gradient
+        self._scaling: np.ndarray | None = None
 
     @property
     def component_labels(self) -> tuple[str, ...]:
@@ -505,42 +510,54 @@ class RMSResponse(_LoopLimitState):
         return batch.A, Q, batch.output_map([self.output])[:, 0, :]
 
     def _gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
-        """Values and exact derivatives of ``ln(threshold / sigma)`` by one adjoint Lyapunov
-        solve per point (zero derivative where the loop is unstable)."""
+        """Values and exact derivatives of ``ln(threshold / sigma)`` from one
+        eigendecomposition per point (modal covariance and adjoint,
+        :func:`~robustrel.sensitivities.modal_variance_gradient`; an adjoint Lyapunov solve
+        where the eigenvectors are ill-conditioned); zero derivative where the loop is
+        unstable."""
         keys = list(self.parameter_names)
         xs = _columns(p, keys)
         N = len(xs)
         q = dict(zip(keys, xs.T, strict=True))
         # one assembly of the points and their perturbed copies: values and derivatives
-        (A, Q, c), derivs = matrix_derivatives(self._pieces, q, keys, with_base=True)
-        finite = np.all(np.isfinite(A), axis=(1, 2))
-        X = np.full(A.shape, np.inf)
-        lam_all = np.zeros(A.shape[:2], dtype=complex)
-        V_all = np.zeros(A.shape, dtype=complex)
-        if finite.any():
+        (A, Q, c), (dA, dQ, dc) = matrix_derivatives(self._pieces, q, keys, with_base=True,
+                                                     stacked=True)
+        var = np.full(N, np.inf)
+        dvar = np.zeros((N, len(keys)))
+        finite = np.flatnonzero(np.all(np.isfinite(A), axis=(1, 2)))
+        if finite.size:
             lam, V = np.linalg.eig(A[finite])
             ok = lam.real.max(axis=1) < 0
-            idx = np.flatnonzero(finite)[ok]
-            if idx.size:
-                lam_all[idx], V_all[idx] = lam[ok], V[ok]
-                X[idx] = solve_lyapunov_batch(A[idx], Q[idx], eig=(lam[ok], V[ok]))
-        stable = np.isfinite(X).all(axis=(1, 2))
+            s = finite[ok]
+            if s.size:
+                lam, V = lam[ok], V[ok]
+                if self._scaling is None or self._scaling.shape != (A.shape[1],):
+                    self._scaling = scipy.linalg.matrix_balance(
+                        A[s].mean(axis=0), permute=False, separate=True)[1][0]
+                v, dv, good = modal_variance_gradient(lam, V, Q[s], c[s], dA[:, s], dQ[:, s],
+                                                      dc[:, s], scaling=self._scaling)
+                var[s[good]], dvar[s[good]] = v[good], dv[good]
+                bad = np.flatnonzero(~good)
+                if bad.size:  # ill-conditioned eigenvectors: the Lyapunov route
+                    sb = s[bad]
+                    X = solve_lyapunov_batch(A[sb], Q[sb])
+                    var[sb] = np.einsum("bj,bjk,bk->b", c[sb], X, c[sb])
+                    dvar[sb] = rms_variance_derivatives(A[sb], X, c[sb], list(dA[:, sb]),
+                                                        list(dQ[:, sb]), list(dc[:, sb]))
+        stable = np.isfinite(var)
         sigma = np.full(N, np.inf)
-        var = np.einsum("bj,bjk,bk->b", c[stable], X[stable], c[stable])
-        sigma[stable] = np.sqrt(np.maximum(var, 0.0))
+        sigma[stable] = np.sqrt(np.maximum(var[stable], 0.0))
         with np.errstate(divide="ignore"):
             g = np.where(stable, np.log(self.threshold / np.where(sigma > 0, sigma, 1e-300)),
                          -np.log(2.0))
         grad = np.zeros((N, 1, len(keys)))
-        s = np.flatnonzero(stable)
-        if s.size:
-            dvar = rms_variance_derivatives(A[s], X[s], c[s], [d[0][s] for d in derivs],
-                                            [d[1][s] for d in derivs], [d[2][s] for d in derivs],
-                                            eig=(lam_all[s], V_all[s]))
-            grad[s, 0, :] = -dvar / (2.0 * var[:, None])
+        grad[stable, 0, :] = -dvar[stable] / (2.0 * var[stable, None])
         return g[:, None], grad
 
     def prepare(self, nominal: Mapping[str, float]) -> None:
+        A0 = self.loop.assemble(self._one(nominal)).A[0]
+        self._scaling = (scipy.linalg.matrix_balance(A0, permute=False, separate=True)[1][0]
+                         if np.all(np.isfinite(A0)) else None)
         s0 = self.rms(self._one(nominal))[0]
         if not np.isfinite(s0):
             raise ModelError(

@@ -21,6 +21,10 @@ __all__ = ["check_spectral_density", "rms", "stationary_covariance"]
 
 def check_spectral_density(S: Any, n_disturbances: int) -> np.ndarray:
     """Validate S as a scalar or an (l, l) symmetric positive semi-definite matrix."""
+    if isinstance(S, (int, float)) and not isinstance(S, bool):  # the common case, cheaply
+        if not (np.isfinite(S) and S >= 0):
+            raise ModelError(f"spectral_density {S!r} must be finite and positive semi-definite")
+        return float(S) * np.eye(n_disturbances)
     arr = np.atleast_2d(np.asarray(S, dtype=float))
     if arr.shape == (1, 1) and n_disturbances > 1:
         arr = arr[0, 0] * np.eye(n_disturbances)

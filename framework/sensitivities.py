@@ -20,7 +20,8 @@ import numpy as np
 
 from .linalg import solve_lyapunov_batch
 
-__all__ = ["eigenvalue_derivatives", "matrix_derivatives", "rms_variance_derivatives"]
+__all__ = ["eigenvalue_derivatives", "matrix_derivatives", "modal_variance_gradient",
+           "rms_variance_derivatives"]
 
 Batch = Mapping[str, np.ndarray]
 
@@ -33,15 +34,17 @@ _SMALL_LOOP = 24
 
 def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batch,
                        names: Sequence[str], *, rel_step: float = 1e-6,
-                       with_base: bool = False) -> Any:
+                       with_base: bool = False, stacked: bool = False) -> Any:
     """Central differences of the arrays returned by ``build(p)`` for each parameter in ``names``.
 
     The step of parameter ``k`` is ``rel_step * max(|p_k|, 1e-3)`` per sample.  ``build`` must
     act sample by sample (as a closed-loop assembly does): all ``2 len(names)`` perturbed copies
     of the batch go through it in one call.
 
-    With ``with_base`` the unperturbed batch goes through the same call, and the result is
-    ``(build(p), derivatives)``: one assembly serves a value and its gradient.
+    The derivatives are a list over the parameters of tuples (one array per array of
+    ``build``), or with ``stacked`` a tuple over the arrays of ``build`` of arrays
+    ``(P, N, ...)``.  With ``with_base`` the unperturbed batch goes through the same call, and
+    the result is ``(build(p), derivatives)``: one assembly serves a value and its gradient.
     """
     keys = list(p)
     cols = [np.asarray(p[k], dtype=float) for k in keys]
@@ -76,7 +79,10 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
             a4 = arr[b * N:].reshape(P, 2, N, *arr.shape[1:])
             with np.errstate(invalid="ignore"):  # copies of non-finite samples: never read
                 diffs.append((a4[:, 0] - a4[:, 1]) / h2.reshape(P, N, *(1,) * (arr.ndim - 1)))
-    out = [tuple(d[k] for d in diffs) for k in range(P)]
+    if stacked:
+        out: Any = tuple(diffs) if P else tuple(np.empty((0, N, *a.shape[1:])) for a in arrays)
+    else:
+        out = [tuple(d[k] for d in diffs) for k in range(P)]
     if with_base:
         return tuple(arr[:N].copy() for arr in arrays), out  # the copies' memory goes
     return out
@@ -127,3 +133,64 @@ def rms_variance_derivatives(A: np.ndarray, X: np.ndarray, c: np.ndarray,
         term = np.einsum("bij,bji->b", L, M + np.swapaxes(M, 1, 2) + dQk)
         cols.append(term + 2.0 * np.einsum("bi,bij,bj->b", c, X, dck))
     return np.stack(cols, axis=1)
+
+
+#: Largest 1-norm condition number of the (balanced) eigenvector matrix for which
+#: :func:`modal_variance_gradient` works in modal coordinates; above it a sample goes to the
+#: Lyapunov route (the modal error grows like eps * cond(V)**2).
+_MODAL_COND_LIMIT = 1e4
+
+
+def modal_variance_gradient(lam: np.ndarray, V: np.ndarray, Q: np.ndarray, c: np.ndarray,
+                            dA: np.ndarray, dQ: np.ndarray, dc: np.ndarray,
+                            scaling: np.ndarray | None = None
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Variance ``c X c^T`` and its derivatives (N, P) from one eigendecomposition.
+
+    With ``A = V diag(lambda) V^-1`` both the covariance of ``A X + X A^T + Q = 0`` and the
+    adjoint ``L`` of ``A^T L + L A + c^T c = 0`` are diagonal in modal coordinates:
+    ``X = V Y V^H`` with ``Y_ij = -(V^-1 Q V^-H)_ij / (lambda_i + conj(lambda_j))`` and
+    ``L = V^-H Z V^-1`` with ``Z_ij = -conj(w_i) w_j / (conj(lambda_i) + lambda_j)``,
+    ``w = c V``.  So one inverse serves the value and every parameter's derivative
+    ``d var / d p = tr(L dQ) + 2 tr(L dA X) + 2 c X dc^T`` (see
+    :func:`rms_variance_derivatives`, the Lyapunov route that this one short-cuts).  The work
+    is done in the coordinates balanced by ``scaling`` (a diagonal similarity ``D``, as in
+    :func:`~robustrel.linalg.solve_lyapunov_batch`), where the eigenvector matrices of badly
+    scaled loops are well conditioned.
+
+    Parameters
+    ----------
+    lam, V : eigenvalues (N, n) and eigenvectors (N, n, n) of stable state matrices.
+    Q : (N, n, n) symmetric excitation terms; c : (N, n) output rows.
+    dA, dQ : (P, N, n, n) and dc : (P, N, n), their derivatives per parameter.
+    scaling : (n,) diagonal of the balancing similarity (none by default).
+
+    Returns
+    -------
+    var : (N,) variances; dvar : (N, P) their derivatives; good : (N,) bool, the samples
+    whose eigenvector matrix is conditioned well enough for these to be trusted (the others
+    must take the Lyapunov route).
+    """
+    d = np.ones(V.shape[1]) if scaling is None else scaling
+    Vb = V / d[None, :, None]
+    Vb = Vb / np.linalg.norm(Vb, axis=1, keepdims=True)
+    with np.errstate(all="ignore"):
+        Vi = np.linalg.inv(Vb)
+        cond = np.abs(Vb).sum(axis=1).max(axis=1) * np.abs(Vi).sum(axis=1).max(axis=1)
+        Qb = Q / d[None, :, None] / d[None, None, :]
+        ViH = np.conj(np.swapaxes(Vi, 1, 2))
+        Y = -(Vi @ Qb @ ViH) / (lam[:, :, None] + np.conj(lam[:, None, :]))
+        Xb = (Vb @ Y @ np.conj(np.swapaxes(Vb, 1, 2))).real
+        w = np.einsum("bi,bij->bj", c * d[None, :], Vb)  # the balanced output row times V
+        Z = -(np.conj(w)[:, :, None] * w[:, None, :]) / (np.conj(lam)[:, :, None]
+                                                          + lam[:, None, :])
+        Lb = (ViH @ Z @ Vi).real
+    X = 0.5 * (Xb + np.swapaxes(Xb, 1, 2)) * d[None, :, None] * d[None, None, :]
+    L = 0.5 * (Lb + np.swapaxes(Lb, 1, 2)) / d[None, :, None] / d[None, None, :]
+    var = np.einsum("bi,bij,bj->b", c, X, c)
+    XL = X @ L
+    dvar = (np.einsum("bij,pbji->bp", L, dQ) + 2.0 * np.einsum("bij,pbji->bp", XL, dA)
+            + 2.0 * np.einsum("bi,bij,pbj->bp", c, X, dc))
+    good = (np.isfinite(cond) & (cond < _MODAL_COND_LIMIT) & np.isfinite(var)
+            & np.isfinite(dvar).all(axis=1))
+    return var, dvar, good
