@@ -42,6 +42,53 @@ def _columns(p: Batch, keys: Sequence[str]) -> np.ndarray:
     return np.column_stack([c if c.shape == (n,) else np.broadcast_to(c, (n,)) for c in cols])
 
 
+class _WarmStarts:
+    """Starts of continuation paths: the nominal point (row 0, labels certain) and the latest
+    points tracked, with their eigenvalues, cluster labels, eigenvalue sensitivities (zero
+    until a gradient adds them) and whether their labels are uncertain.  Distances are
+    measured in parameters scaled by their nominal magnitudes; a point with uncertain labels
+    counts as ``_FORCED_REACH`` times farther than it is."""
+
+    def __init__(self, x0: np.ndarray, scale: np.ndarray, lam0: np.ndarray, lab0: np.ndarray,
+                 dlam0: np.ndarray) -> None:
+        self.scale = scale
+        self.X = x0[None].copy()
+        self.Xs = (x0 / scale)[None]
+        self.lam, self.lab = lam0[None].astype(complex), lab0[None].copy()
+        self.dlam = dlam0[None].astype(complex)
+        self.uncertain = np.zeros(1, dtype=bool)
+        self.weight = np.ones(1)  # squared-distance factor
+
+    @property
+    def cached(self) -> tuple[np.ndarray, ...]:
+        """The tracked points (not the nominal one): X, eigenvalues, labels, sensitivities,
+        uncertain."""
+        return self.X[1:], self.lam[1:], self.lab[1:], self.dlam[1:], self.uncertain[1:]
+
+    def nearest(self, X: np.ndarray) -> np.ndarray:
+        """Row of the start of each point of ``X`` (N, P): the nearest in weighted distance,
+        the nominal one on ties."""
+        d = ((X / self.scale)[:, None, :] - self.Xs[None]) ** 2
+        return (d.sum(axis=2) * self.weight[None, :]).argmin(axis=1)
+
+    def add(self, X: np.ndarray, lam: np.ndarray, lab: np.ndarray, uncertain: np.ndarray,
+            size: int) -> None:
+        """Keep the last ``size`` tracked points, these ``(N, ...)`` ones last."""
+        k = min(len(X), size)
+        old = min(len(self.X) - 1, size - k)
+        start = len(self.X) - old
+
+        def cat(mine: np.ndarray, new: np.ndarray) -> np.ndarray:
+            return np.concatenate([mine[:1], mine[start:], new[len(new) - k:]])
+
+        self.X = cat(self.X, X)
+        self.Xs = cat(self.Xs, X / self.scale)
+        self.lam, self.lab = cat(self.lam, lam), cat(self.lab, lab)
+        self.dlam = cat(self.dlam, np.zeros((len(X), *self.dlam.shape[1:]), dtype=complex))
+        self.uncertain = cat(self.uncertain, uncertain)
+        self.weight = np.where(self.uncertain, _FORCED_REACH ** 2, 1.0)
+
+
 class LimitState(ABC):
     """A vectorised limit-state function ``g(x)`` with one or more series components."""
 
@@ -238,7 +285,7 @@ class Stability(_LoopLimitState):
         self._labels: tuple[str, ...] = ()
         self._nominal: dict[str, float] = {}
         self._keys: list[str] = list(loop.parameter_names)
-        self._cache: tuple[np.ndarray, ...] | None = None
+        self._starts: _WarmStarts | None = None
         self._fresh = np.zeros(0, dtype=int)  # rows of the last batch just cached
         self.cache_size = 64
 
@@ -260,9 +307,11 @@ class Stability(_LoopLimitState):
         self._nominal = {k: float(nominal[k]) for k in self._keys}
         self._x0 = np.array([self._nominal[k] for k in self._keys])
         self._scale = np.where(self._x0 != 0, np.abs(self._x0), 1.0)
-        self._cache = None
+        self._starts = None
         # eigenvalue sensitivities at the mean: the predictor of paths that start there
         self._dlam0 = self._tracked_derivatives(self._one(self._nominal), lam[None, :])[0]
+        self._starts = _WarmStarts(self._x0, self._scale, lam, tracker.start_states(1)[1][0],
+                                   self._dlam0)
 
     def _matrices(self, q: Batch) -> tuple[np.ndarray]:
         """The closed-loop state matrices of a batch (what the stability sensitivities need)."""
@@ -275,6 +324,14 @@ class Stability(_LoopLimitState):
         dlam = eigenvalue_derivatives(lam, V, [d[0] for d in derivs])
         k = np.abs(lam_t[:, :, None] - lam[:, None, :]).argmin(axis=2)
         return np.take_along_axis(dlam, k[:, :, None], axis=1)
+
+    @property
+    def _cache(self) -> tuple[np.ndarray, ...] | None:
+        """The points kept as continuation starts (X, eigenvalues, labels, sensitivities,
+        uncertain), None before any is tracked."""
+        if self._starts is None or len(self._starts.X) == 1:
+            return None
+        return self._starts.cached
 
     @property
     def component_labels(self) -> tuple[str, ...]:
@@ -317,25 +374,11 @@ class Stability(_LoopLimitState):
         nearer than any certain start: a close neighbour (a difference stencil, a converging
         iterate) then costs one solve, while a distant point goes back to a certain start
         instead of inheriting a label that may be swapped."""
-        assert self._tracker is not None
-        x0, scale = self._x0, self._scale
-        starts = np.broadcast_to(x0, X.shape).copy()
-        lam, lab = self._tracker.start_states(len(X))
-        dlam = np.broadcast_to(self._dlam0, (len(X), *self._dlam0.shape)).copy()
-        uncertain = np.zeros(len(X), dtype=bool)
-        if self._cache is not None:
-            CX, Clam, Clab, Cd, Cforced = self._cache
-            Xs = X / scale
-            d = ((Xs[:, None, :] - CX[None] / scale) ** 2).sum(axis=2)  # (N, cache), squared
-            d = np.where(Cforced[None, :], _FORCED_REACH ** 2 * d, d)
-            d0 = ((Xs - x0 / scale) ** 2).sum(axis=1)
-            near = d.argmin(axis=1)
-            use = d[np.arange(len(X)), near] < d0
-            if use.any():
-                starts[use] = CX[near[use]]
-                lam[use], lab[use] = Clam[near[use]], Clab[near[use]]
-                dlam[use] = Cd[near[use]]
-                uncertain[use] = Cforced[near[use]]
+        assert self._starts is not None
+        pool = self._starts
+        rows = pool.nearest(X)
+        starts, lam, lab = pool.X[rows], pool.lam[rows], pool.lab[rows]
+        dlam, uncertain = pool.dlam[rows], pool.uncertain[rows]
         velocity = np.einsum("bnp,bp->bn", dlam, X - starts)
         return starts, (lam, lab), velocity, uncertain
 
@@ -370,11 +413,9 @@ class Stability(_LoopLimitState):
                          -np.inf).argmax(axis=2)
             grad[finite] = -dlam[rows, k, :].real
             fresh = self._fresh
-            if self._cache is not None and fresh.size:  # the sensitivities of the points
-                dlam_t = dlam[fresh]
-                Cd = self._cache[3].copy()
-                Cd[len(Cd) - fresh.size:] = dlam_t  # just cached, the last rows
-                self._cache = (*self._cache[:3], Cd, self._cache[4])
+            if self._starts is not None and fresh.size:  # the sensitivities of the points
+                pool = self._starts  # just cached, the last rows
+                pool.dlam[len(pool.dlam) - fresh.size:] = dlam[fresh]
         return out, grad
 
     def _track(self, p: Batch, *, X: np.ndarray | None = None, final: np.ndarray | None = None,
@@ -419,14 +460,9 @@ class Stability(_LoopLimitState):
             # motion) until gradient() adds them; at most _CACHE_ENTRIES sensitivities (a
             # 100-story loop keeps three points)
             size = max(1, min(self.cache_size, int(_CACHE_ENTRIES // (n * len(keys)))))
-            keep = np.arange(finite.size)[-size:]
-            self._fresh = keep
-            new = (Xf[keep], lam_t[keep], lab_t[keep],
-                   np.zeros((keep.size, n, len(keys)), dtype=complex), (forced | uncertain)[keep])
-            if self._cache is not None and size > keep.size:
-                new = tuple(np.concatenate([old[-(size - keep.size):], add])
-                            for old, add in zip(self._cache, new, strict=True))
-            self._cache = new
+            self._fresh = np.arange(finite.size)[-size:]
+            assert self._starts is not None
+            self._starts.add(Xf, lam_t, lab_t, forced | uncertain, size)
         return out, lam_t, lab_t, finite
 
     def evaluate_system(self, p: Batch) -> np.ndarray:

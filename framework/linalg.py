@@ -274,25 +274,6 @@ class ModeTracker:
         labels = np.empty((N, n), dtype=int)
         src = np.empty((N, n), dtype=int)
         ratio = np.zeros(N)
-        if N == 1:  # one path (a design-point search): the same greedy matching in plain Python
-            order = np.argsort(D[0].ravel(), kind="stable")
-            free_i, free_j = [True] * n, [True] * n
-            worst, left = 0.0, n
-            sep0, lab0, D0 = sep[0].tolist(), lab_prev[0].tolist(), D[0]
-            for flat in order.tolist():
-                i, j = divmod(flat, n)
-                if free_i[i] and free_j[j]:
-                    free_i[i] = free_j[j] = False
-                    labels[0, i], src[0, i] = lab0[j], j
-                    if np.isfinite(sep0[j]) and sep0[j] > 0:
-                        worst = max(worst, float(D0[i, j]) / sep0[j])
-                    elif np.isfinite(sep0[j]):
-                        worst = np.inf if D0[i, j] > 0 else worst
-                    left -= 1
-                    if not left:
-                        break
-            ratio[0] = worst
-            return labels, src, ratio
         rows = np.arange(N)
         Dk = D.copy()
         for _ in range(n):
@@ -301,7 +282,7 @@ class ModeTracker:
             labels[rows, i] = lab_prev[rows, j]
             src[rows, i] = j
             s_j, d_ij = sep[rows, j], D[rows, i, j]
-            with np.errstate(divide="ignore", invalid="ignore"):  # as the one-path branch:
+            with np.errstate(divide="ignore", invalid="ignore"):  # as in _match_one:
                 r = np.where(np.isfinite(s_j),  # coinciding clusters: 0 if nothing moved
                              np.where(s_j > 0, d_ij / s_j, np.where(d_ij > 0, np.inf, 0.0)),
                              0.0)
@@ -309,6 +290,44 @@ class ModeTracker:
             Dk[rows, i, :] = np.inf
             Dk[rows, :, j] = np.inf
         return labels, src, ratio
+
+    @staticmethod
+    def _separations(prev: np.ndarray, lab_prev: np.ndarray) -> np.ndarray:
+        """Distance (n,) of each eigenvalue of one path to the nearest one of another
+        cluster."""
+        P = np.abs(prev[:, None] - prev[None, :])
+        P[lab_prev[:, None] == lab_prev[None, :]] = np.inf
+        return P.min(axis=1)
+
+    @staticmethod
+    def _match_one(lab_prev: np.ndarray, sep: np.ndarray, new: np.ndarray,
+                   pred: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """:meth:`_match` for one path (a design-point search), in plain Python over the
+        sorted distances (the same greedy matching; NumPy's per-call cost dominates at this
+        size), given the separations of the previous eigenvalues (:meth:`_separations`)."""
+        n = len(new)
+        D = np.abs(new[:, None] - pred[None, :])
+        order = np.argsort(D, axis=None, kind="stable").tolist()
+        dist, seps, lab0 = D.ravel().tolist(), sep.tolist(), lab_prev.tolist()
+        labels, src = [0] * n, [0] * n
+        free_i, free_j = [True] * n, [True] * n
+        worst, left, inf = 0.0, n, float("inf")
+        for flat in order:
+            i, j = divmod(flat, n)
+            if free_i[i] and free_j[j]:
+                free_i[i] = free_j[j] = False
+                labels[i], src[i] = lab0[j], j
+                s_j = seps[j]
+                if s_j != inf:  # coinciding clusters (s_j = 0): 0 if nothing moved
+                    d_ij = dist[flat]
+                    if s_j > 0:
+                        worst = max(worst, d_ij / s_j)
+                    elif d_ij > 0:
+                        worst = inf
+                left -= 1
+                if not left:
+                    break
+        return np.array(labels), np.array(src), worst
 
     def track(self, matrices_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
               start: tuple[np.ndarray, np.ndarray], velocity: np.ndarray | None = None,
@@ -355,8 +374,7 @@ class ModeTracker:
                 None if first is None else np.asarray(first, dtype=complex)[0])
             lam_prev, lab_prev = lam1[None, :], lab1[None, :]
             out = np.full((1, self.n_clusters), -np.inf)
-            for c in range(self.n_clusters):
-                out[0, c] = np.where(lab1 == c, lam1.real, -np.inf).max()
+            np.maximum.at(out[0], lab1, lam1.real)
             return out, lam_prev, lab_prev, solves, np.array([forced1])
         t_prev = np.zeros(N)
         step = np.ones(N)
@@ -410,6 +428,7 @@ class ModeTracker:
         index = np.zeros(1, dtype=int)
         t_prev, step, halvings, solves, forced = 0.0, 1.0, 0, 0, False
         unused = first is not None
+        sep = self._separations(lam_prev, lab_prev)
         while t_prev < 1.0:
             t_try = min(1.0, t_prev + step)
             if first is not None and t_try >= 1.0:
@@ -420,14 +439,15 @@ class ModeTracker:
                 lam = np.linalg.eigvals(matrices_at(index, np.array([t_try])))[0]
                 solves += 1
             dt = t_try - t_prev
-            labels, src, ratio = self._match(lam_prev[None], lab_prev[None], lam[None],
-                                             (lam_prev + vel * dt)[None])
-            clear = bool(ratio[0] <= self.max_move)
+            labels, src, ratio = self._match_one(lab_prev, sep, lam, lam_prev + vel * dt)
+            clear = ratio <= self.max_move
             if clear or halvings >= self.max_halvings:
                 forced = forced or not clear
-                vel = (lam - lam_prev[src[0]]) / dt
-                lam_prev, lab_prev = lam.astype(complex), labels[0]
+                vel = (lam - lam_prev[src]) / dt
+                lam_prev, lab_prev = lam.astype(complex), labels
                 t_prev, step = t_try, min(2.0 * step, 1.0)
+                if t_prev < 1.0:
+                    sep = self._separations(lam_prev, lab_prev)
             else:
                 step *= 0.5
                 halvings += 1
