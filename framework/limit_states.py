@@ -18,8 +18,12 @@ from .errors import ModelError
 from .linalg import ModeTracker, map_chunks, solve_lyapunov_batch
 from .response import check_spectral_density
 from .response import rms as response_rms
-from .sensitivities import (eigenvalue_derivatives, matrix_derivatives, modal_variance_gradient,
-                            rms_variance_derivatives)
+from .sensitivities import (
+    eigenvalue_derivatives,
+    matrix_derivatives,
+    modal_variance_gradient,
+    rms_variance_derivatives,
+)
 
 __all__ = ["FunctionLimitState", "LimitState", "RMSControl", "RMSResponse", "Stability"]
 

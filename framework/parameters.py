@@ -282,6 +282,8 @@ class ParameterSpace:
         if dup:
             raise ModelError(f"duplicate parameter names {sorted(dup)}; each name must be unique")
         object.__setattr__(self, "parameters", items)
+        object.__setattr__(self, "_names", tuple(names))
+        object.__setattr__(self, "_random_names", tuple(p.name for p in items if p.is_random))
         n_r = sum(p.is_random for p in items)
         if n_r == 0:
             raise ModelError("every parameter is deterministic: nothing is random to analyse")
@@ -304,17 +306,26 @@ class ParameterSpace:
         else:
             object.__setattr__(self, "correlation", None)
         object.__setattr__(self, "_cholesky", chol)
+        # what every transform reads, worked out once (they run on the hot path of searches)
+        rand = [i for i, p in enumerate(items) if p.is_random]
+        normal = all(getattr(items[i].distribution.dist, "name", "") == "norm" for i in rand)
+        object.__setattr__(self, "_random_index", np.array(rand, dtype=int))
+        object.__setattr__(self, "_fixed", [(i, p.distribution.value) for i, p in enumerate(items)
+                                            if not p.is_random])
+        # all marginals normal: x = loc + scale z, and d x / d z is constant
+        parts = np.array([_norm_parts(items[i].distribution) for i in rand]) if normal else None
+        object.__setattr__(self, "_normal_parts", parts)
 
     # ------------------------------------------------------------------ names and moments
     @property
     def names(self) -> tuple[str, ...]:
         """All parameter names, in order."""
-        return tuple(p.name for p in self.parameters)
+        return self._names  # type: ignore[attr-defined, no-any-return]
 
     @property
     def random_names(self) -> tuple[str, ...]:
         """Names of the random parameters (the coordinates of u), in order."""
-        return tuple(p.name for p in self.parameters if p.is_random)
+        return self._random_names  # type: ignore[attr-defined, no-any-return]
 
     @property
     def n_parameters(self) -> int:
@@ -378,6 +389,12 @@ class ParameterSpace:
         u = self._as_u(u)
         z = u if self._cholesky is None else u @ self._cholesky.T
         x = np.empty((u.shape[0], self.n_parameters))
+        parts = self._normal_parts  # type: ignore[attr-defined]
+        if parts is not None:
+            x[:, self._random_index] = parts[:, 0] + parts[:, 1] * z  # type: ignore[attr-defined]
+            for i, value in self._fixed:  # type: ignore[attr-defined]
+                x[:, i] = value
+            return x
         j = 0
         for i, p in enumerate(self.parameters):
             if p.is_random:
@@ -408,6 +425,13 @@ class ParameterSpace:
         """d x / d u at points u, shape (N, n_parameters, n_random) (zero rows for fixed ones);
         ``x = to_physical(u)`` when the caller has it."""
         u = self._as_u(u)
+        parts = self._normal_parts  # type: ignore[attr-defined]
+        if parts is not None:
+            dxdz = np.zeros((self.n_parameters, self.n_random))
+            dxdz[self._random_index, np.arange(self.n_random)] = parts[:, 1]  # type: ignore[attr-defined]
+            if self._cholesky is not None:
+                dxdz = dxdz @ self._cholesky
+            return np.broadcast_to(dxdz, (u.shape[0], *dxdz.shape))
         z = u if self._cholesky is None else u @ self._cholesky.T
         dxdz = np.zeros((u.shape[0], self.n_parameters, self.n_random))
         if x is None:

@@ -151,11 +151,9 @@ class ReliabilityProblem:
         ls.extra_evaluations = 0
         if np.isnan(g).any() or np.isnan(G).any():
             raise ModelError(f"limit state {ls.name!r} produced NaN")
-        names = list(ls.parameter_names)
+        names = self.space.names
         Gx = np.zeros((*g.shape, self.space.n_parameters))
-        for i, n in enumerate(self.space.names):
-            if n in names:
-                Gx[:, :, i] = G[:, :, names.index(n)]
+        Gx[:, :, [names.index(n) for n in ls.parameter_names]] = G
         return g, Gx @ self.space.jacobian_x_u(u, x)
 
     def gradient_u(self, u: Any, *, step: float = 1e-5,

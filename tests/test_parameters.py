@@ -206,3 +206,26 @@ def test_jacobian_uncorrelated_normal_is_diagonal_std():
                             "q": normal(-3.0, 0.5)})
     J = space.jacobian_x_u(np.array([[0.4, -0.7]]))
     np.testing.assert_allclose(J[0], [[2.0, 0.0], [0.0, 0.0], [0.0, 0.5]], rtol=1e-12)
+
+
+def test_all_normal_space_transforms_match_the_general_path():
+    """An all-normal space takes a closed-form path (x = loc + scale L u, constant Jacobian);
+    one lognormal marginal sends the same space down the general path: the normal
+    coordinates must agree, and both Jacobians match central differences."""
+    R = [[1.0, 0.6, -0.2], [0.6, 1.0, 0.3], [-0.2, 0.3, 1.0]]
+    spec = {"p": normal(1.0, 2.0), "k": deterministic(4.0), "q": normal(-3.0, 0.5),
+            "r": normal(10.0, 1.0)}
+    fast = ParameterSpace(spec, R)
+    slow = ParameterSpace({**spec, "r": lognormal(10.0, 1.0)}, R)
+    u = np.random.default_rng(8).standard_normal((6, 3))
+    xf, xs = fast.to_physical(u), slow.to_physical(u)
+    np.testing.assert_allclose(xf[:, :3], xs[:, :3], rtol=1e-14)
+    np.testing.assert_array_equal(xf[:, 1], 4.0)
+    h = 1e-6
+    for space in (fast, slow):
+        J = space.jacobian_x_u(u)
+        Jfd = np.stack([(space.to_physical(u + h * e) - space.to_physical(u - h * e)) / (2 * h)
+                        for e in np.eye(3)], axis=2)
+        np.testing.assert_allclose(J, Jfd, rtol=0, atol=1e-7 * np.abs(Jfd).max())
+    np.testing.assert_allclose(fast.jacobian_x_u(u)[:, :3], slow.jacobian_x_u(u)[:, :3],
+                               rtol=1e-12)
