@@ -138,6 +138,19 @@ class LimitState(ABC):
         and are differentiated by the problem with finite differences."""
         raise NotImplementedError(f"{type(self).__name__} has no exact gradient")
 
+    #: Whether :meth:`untracked_gradient` is offered.
+    has_untracked_gradient: bool = False
+
+    def untracked_gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
+        """Values (N, K) and exact derivatives (N, K, len(parameter_names)) of K functions
+        whose failure sets make up the same failure set as the components' (the system fails
+        where any is <= 0, and ``min_k`` of them is the series-system value) but which are not
+        the components: their number, order and grouping may change from point to point, and
+        they cost less (for :class:`Stability`: ``-Re lambda_k`` of every eigenvalue, without
+        mode tracking).  Searches use them to find a failing point cheaply, never as
+        component values.  Limit states with ``has_untracked_gradient`` override this."""
+        raise NotImplementedError(f"{type(self).__name__} offers no untracked gradient")
+
     def describe(self, p: Batch, component: int) -> dict[str, Any]:
         """JSON-ready facts about ``component`` at one point (e.g. the mode it destabilises);
         empty by default."""
@@ -471,6 +484,25 @@ class Stability(_LoopLimitState):
 
     def evaluate_system(self, p: Batch) -> np.ndarray:
         return -self.max_real_part(p)
+
+    has_untracked_gradient = True
+
+    def untracked_gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
+        """``-Re lambda_k`` (N, n) of every eigenvalue in LAPACK's order, with exact
+        derivatives (N, n, P), no mode tracking (``-inf`` and zero where the matrix is not
+        finite)."""
+        keys = self._keys
+        X = _columns(p, keys)
+        (A,), derivs = matrix_derivatives(self._matrices, dict(zip(keys, X.T, strict=True)),
+                                          keys, with_base=True)
+        out = np.full(A.shape[:2], -np.inf)
+        grad = np.zeros((*A.shape[:2], len(keys)))
+        finite = np.flatnonzero(np.all(np.isfinite(A), axis=(1, 2)))
+        if finite.size:
+            lam, V = np.linalg.eig(A[finite])
+            out[finite] = -lam.real
+            grad[finite] = -eigenvalue_derivatives(lam, V, [d[0][finite] for d in derivs]).real
+        return out, grad
 
     def describe(self, p: Batch, component: int) -> dict[str, Any]:
         """The eigenvalue of the component's cluster with the largest real part at one point,

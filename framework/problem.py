@@ -151,10 +151,34 @@ class ReliabilityProblem:
         ls.extra_evaluations = 0
         if np.isnan(g).any() or np.isnan(G).any():
             raise ModelError(f"limit state {ls.name!r} produced NaN")
+        return g, self._to_u(G, u, x)
+
+    @property
+    def has_untracked_gradient(self) -> bool:
+        """Whether the limit state offers :meth:`LimitState.untracked_gradient`."""
+        return bool(self.limit_state.has_untracked_gradient)
+
+    def untracked_gradient_u(self, u: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Values (K,) and u-space Jacobian (K, n_random) of the limit state's untracked
+        functions at one point (:meth:`LimitState.untracked_gradient`), counted as one
+        evaluation."""
+        u = np.atleast_2d(np.asarray(u, dtype=float))
+        x = self.space.to_physical(u)
+        ls = self.limit_state
+        ls.extra_evaluations = 0
+        g, G = ls.untracked_gradient(self.space.as_mapping(x))
+        self.counter.add(len(u) + ls.extra_evaluations)
+        ls.extra_evaluations = 0
+        if np.isnan(g).any() or np.isnan(G).any():
+            raise ModelError(f"limit state {ls.name!r} produced NaN")
+        return g[0], self._to_u(G, u, x)[0]
+
+    def _to_u(self, G: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Derivatives (N, m, len(parameter_names)) in physical parameters to u-space."""
         names = self.space.names
-        Gx = np.zeros((*g.shape, self.space.n_parameters))
-        Gx[:, :, [names.index(n) for n in ls.parameter_names]] = G
-        return g, Gx @ self.space.jacobian_x_u(u, x)
+        Gx = np.zeros((*G.shape[:2], self.space.n_parameters))
+        Gx[:, :, [names.index(n) for n in self.limit_state.parameter_names]] = G
+        return Gx @ self.space.jacobian_x_u(u, x)
 
     def gradient_u(self, u: Any, *, step: float = 1e-5,
                    components: Any = None) -> tuple[np.ndarray, np.ndarray]:

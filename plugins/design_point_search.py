@@ -15,7 +15,7 @@ from scipy import optimize
 
 from robustrel import ReliabilityProblem
 
-__all__ = ["Search", "SearchOptions", "find_design_point"]
+__all__ = ["PilotPoint", "Search", "SearchOptions", "find_design_point", "pilot_search"]
 
 
 @dataclass(frozen=True)
@@ -243,3 +243,56 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
         residual, alignment = _checks(u, g, grad, g_scale)
     return Search(u, g, grad, it + int(res.nit), ok, residual, alignment,
                   f"iHL-RF+{options.fallback}", messages)
+
+
+@dataclass(frozen=True)
+class PilotPoint:
+    """Outcome of :func:`pilot_search`: the last point, whether the system fails there, or
+    whether the steps converged on one untracked surface there, and the steps taken."""
+
+    u: np.ndarray
+    failing: bool
+    converged: bool
+    iterations: int
+    messages: tuple[str, ...] = ()
+
+
+def pilot_search(problem: ReliabilityProblem, g0: np.ndarray, J0: np.ndarray,
+                 g_scale: float, options: SearchOptions, *, max_iterations: int = 10
+                 ) -> PilotPoint:
+    """HL-RF steps onto the nearest tangent plane of the limit state's untracked functions
+    (:meth:`~robustrel.limit_states.LimitState.untracked_gradient`), until a point fails or
+    the steps converge on one of them.
+
+    At each point every untracked function ``g_k`` gives a tangent plane; the step goes to the
+    foot of the plane nearest the mean (of those with the mean on their safe side), so the
+    iteration moves towards whichever failure surface its linearisations put nearest, without
+    knowing which component each function belongs to.  The steps are cheap (for a stability
+    limit state one eigenvalue problem each, no mode tracking) and the point they reach,
+    failing or on a surface, bounds the index of the nearest design point from above.  The
+    first step uses the components' planes at the mean (``g0``, ``J0``, known already).
+    Written here: no library searches a series system over an unlabelled set of surfaces.
+    """
+    q = problem.n_random
+    u = np.zeros(q)
+    g, J = np.asarray(g0, dtype=float), np.asarray(J0, dtype=float)
+    for it in range(1, max_iterations + 1):
+        if it > 1:
+            g, J = problem.untracked_gradient_u(u)
+            if np.min(g) <= 0:
+                return PilotPoint(u, True, False, it - 1)
+        norms = np.linalg.norm(J, axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            index = np.where((norms > 0) & np.isfinite(g), (g - J @ u) / norms, np.inf)
+        index = np.where(index > 0, index, np.inf)  # planes with the mean on their safe side
+        k = int(np.argmin(index))
+        if not np.isfinite(index[k]):
+            return PilotPoint(u, False, False, it - 1, ("no tangent plane has the mean on its safe "
+                                                  "side",))
+        residual, alignment = _checks(u, float(g[k]), J[k], g_scale)
+        if it > 1 and residual < options.tol_residual and alignment < options.tol_alignment:
+            return PilotPoint(u, False, True, it - 1)
+        u = -index[k] * J[k] / norms[k]
+        if options.stop_outside_physical and not problem.is_physical(u[None, :])[0][0]:
+            return PilotPoint(u, False, False, it, ("left the physical domain",))
+    return PilotPoint(u, False, False, max_iterations, (f"reached {max_iterations} steps",))

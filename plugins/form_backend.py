@@ -27,7 +27,7 @@ from robustrel import (
 )
 from robustrel.errors import AnalysisError, ModelError
 
-from .design_point_search import Search, SearchOptions, find_design_point
+from .design_point_search import Search, SearchOptions, find_design_point, pilot_search
 from .sorm_formulas import principal_curvatures
 
 __all__ = ["FORMBackend"]
@@ -188,6 +188,15 @@ class FORMBackend(Backend):
         points on either side.
     hessian_step : float
         Difference step (standard deviations) of that Hessian.
+    pilot : bool
+        With several components and a limit state that offers untracked functions (a
+        stability limit state: the eigenvalues without mode tracking), first run a pilot
+        search: cheap steps onto their nearest tangent planes until a point fails
+        (:func:`~robustrel.plugins.design_point_search.pilot_search`, at most
+        ``screening_iterations`` steps).  Where one is found, the component failing there is
+        searched first, from that point, and its radius bounds the best index from the start
+        (so components whose searches wander beyond the window are abandoned before any has
+        converged).  Skipped when the caller knows a bound already (the nested search).
     """
 
     name = "form"
@@ -203,8 +212,9 @@ class FORMBackend(Backend):
                  screening_iterations: int = 10, window: float = 3.0,
                  n_directions: int | None = None, use_nested: bool = True,
                  n_probes: int = 2, saddle_check: bool = True,
-                 hessian_step: float = 1e-3) -> None:
+                 hessian_step: float = 1e-3, pilot: bool = True) -> None:
         self.max_iterations = max_iterations
+        self.pilot = pilot
         self.saddle_check = saddle_check
         self.hessian_step = hessian_step
         self.n_probes = n_probes
@@ -263,6 +273,11 @@ class FORMBackend(Backend):
         if self.max_components is not None:
             order = order[: self.max_components]
         labels = problem.component_labels
+        diag: dict[str, Any] = {}
+        if (self.pilot and len(order) > 1 and not np.isfinite(best)
+                and problem.has_exact_gradient and problem.has_untracked_gradient
+                and g0.min() > 0):
+            best, order = self._piloted(problem, g0, J0, opts, order, start, best, diag)
 
         def beyond() -> float:
             """Where a search stops before evaluating: past the window of the best point, and
@@ -320,8 +335,9 @@ class FORMBackend(Backend):
             out.append((j, s))
             if s.converged:
                 best = min(best, float(np.linalg.norm(s.u)))
-        diag = {"linearised_beta": {problem.component_labels[j]: float(b) for j, b in lin.items()},
-                "g_mean": g0.tolist()}
+        diag.update({"linearised_beta": {problem.component_labels[j]: float(b)
+                                         for j, b in lin.items()},
+                     "g_mean": g0.tolist()})
         if self.saddle_check:
             out += self._saddle_restarts(problem, out, g0, opts, messages, diag)
         q_big = problem.n_random > _AXES_MAX
@@ -339,6 +355,33 @@ class FORMBackend(Backend):
         if directional:
             out += self._directional_check(problem, out, g0, opts, messages, diag, axes)
         return out, messages, diag
+
+    def _piloted(self, problem: ReliabilityProblem, g0: np.ndarray, J0: np.ndarray,
+                 opts: SearchOptions, order: list[int],
+                 start: dict[int, tuple[np.ndarray, float, np.ndarray]], best: float,
+                 diag: dict[str, Any]) -> tuple[float, list[int]]:
+        """The pilot search (see ``pilot``): the bound its point gives on the best index, and
+        the component order with the component failing there first (its start, in
+        ``start``, moved to the point)."""
+        n0 = problem.n_evaluations
+        scale = max(float(np.min(np.abs(g0))), 1e-300)
+        pilot = pilot_search(problem, g0, J0, scale, opts,
+                             max_iterations=self.screening_iterations)
+        record: dict[str, Any] = {"beta": float(np.linalg.norm(pilot.u)),
+                                  "failing": pilot.failing, "converged": pilot.converged,
+                                  "steps": pilot.iterations, "messages": list(pilot.messages)}
+        if pilot.failing or pilot.converged:
+            gs, Js = problem.gradient_u(pilot.u, step=opts.gradient_step)
+            j = int(np.argmin(gs))
+            record["component"] = j
+            if j in order:
+                start[j] = (pilot.u.copy(), float(gs[j]), Js[j])
+                order = [j] + [k for k in order if k != j]
+            if float(gs[j]) <= opts.tol_residual * max(abs(float(g0[j])), 1e-300):
+                best = min(best, float(np.linalg.norm(pilot.u)))  # the system fails there
+        record["evaluations"] = problem.n_evaluations - n0
+        diag["pilot"] = record
+        return best, order
 
     def _hessian(self, problem: ReliabilityProblem, u: np.ndarray, component: int,
                  grad: np.ndarray) -> np.ndarray:

@@ -42,13 +42,13 @@ class SORMBackend(FORMBackend):
                  max_components: int | None = None, n_restarts: int = 2,
                  screening_iterations: int = 10, window: float = 3.0,
                  n_directions: int | None = None, use_nested: bool = True,
-                 n_probes: int = 2, saddle_check: bool = True) -> None:
+                 n_probes: int = 2, saddle_check: bool = True, pilot: bool = True) -> None:
         super().__init__(max_iterations=max_iterations, tol_residual=tol_residual,
                          tol_alignment=tol_alignment, gradient_step=gradient_step,
                          max_components=max_components, n_restarts=n_restarts,
                          screening_iterations=screening_iterations, window=window,
                          n_directions=n_directions, use_nested=use_nested, n_probes=n_probes,
-                         saddle_check=saddle_check, hessian_step=hessian_step)
+                         saddle_check=saddle_check, hessian_step=hessian_step, pilot=pilot)
         self.formula = formula
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:

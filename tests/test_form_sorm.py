@@ -375,3 +375,48 @@ def test_lanczos_saddle_check_with_a_gradient_along_the_ones_vector():
     space = ParameterSpace({f"u{i}": normal(0.0, 1.0) for i in range(q)})
     res = analyze(ReliabilityProblem(space, Equal(np.zeros(q - 1))), method="form", n_probes=0)
     assert min(dp.beta for dp in res.design_points) < 3.0  # left the saddle at beta 3
+
+
+class _UnlabelledSurfaces(LimitState):
+    """Components ``3 - u0 + 0.1 u1^2`` and ``4.5 - u1``; the untracked functions are the same
+    two in the other order (an untracked function need not be its component)."""
+
+    has_gradient = True
+    has_untracked_gradient = True
+    name = "two surfaces"
+    component_labels = ("first", "second")
+    parameter_names = ("u0", "u1")
+
+    def evaluate(self, p):
+        u0, u1 = np.asarray(p["u0"]), np.asarray(p["u1"])
+        return np.column_stack([3.0 - u0 + 0.1 * u1 ** 2, 4.5 - u1])
+
+    def gradient(self, p):
+        u1 = np.asarray(p["u1"])
+        G = np.zeros((len(u1), 2, 2))
+        G[:, 0, 0], G[:, 0, 1], G[:, 1, 1] = -1.0, 0.2 * u1, -1.0
+        return self.evaluate(p), G
+
+    def untracked_gradient(self, p):
+        g, G = self.gradient(p)
+        return g[:, ::-1], G[:, ::-1]
+
+
+def test_failing_seed_steps_onto_the_nearest_tangent_plane_and_seeds_its_component():
+    from robustrel.plugins.design_point_search import SearchOptions, pilot_search
+
+    space = ParameterSpace({"u0": normal(0.0, 1.0), "u1": normal(0.0, 1.0)})
+    prob = ReliabilityProblem(space, _UnlabelledSurfaces()).counted()
+    g0, J0 = prob.gradient_u(np.zeros(2))
+    n0 = prob.n_evaluations
+    seed = pilot_search(prob, g0, J0, 3.0, SearchOptions())
+    # the first plane (index 3) is nearer than the second (4.5): one step lands on it
+    assert seed.failing and np.allclose(seed.u, [3.0, 0.0]) and seed.iterations == 1
+    assert prob.n_evaluations - n0 == 1
+    seeded = analyze(ReliabilityProblem(space, _UnlabelledSurfaces()), "form")
+    plain = analyze(ReliabilityProblem(space, _UnlabelledSurfaces()), "form", pilot=False)
+    assert seeded.diagnostics["pilot"]["component"] == 0
+    assert "pilot" not in plain.diagnostics
+    for res in (seeded, plain):
+        assert sorted(round(p.beta, 6) for p in res.design_points) == [3.0, 4.5]
+    assert seeded.failure_probability == pytest.approx(plain.failure_probability, rel=1e-9)

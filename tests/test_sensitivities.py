@@ -85,3 +85,38 @@ def test_eigenvalue_derivatives_small_and_large_loop_paths_agree(monkeypatch):
     sym = A + np.swapaxes(A, 1, 2)
     lam_r, V_r = np.linalg.eig(sym)
     assert np.iscomplexobj(sens.eigenvalue_derivatives(lam_r, V_r, dA))
+
+
+@pytest.mark.parametrize(("example", "controller"), [("sdof", "kalman"),
+                                                      ("3dof", "accel_feedback_g200")])
+def test_untracked_stability_gradient_matches_central_differences(example, controller):
+    """Every eigenvalue's ``-Re lambda`` with its exact derivative, no tracking: the values
+    are the eigenvalues' (their minimum is the series-system value), and each derivative
+    matches central differences of the eigenvalue nearest to it; counted once in u-space."""
+    make = sp.sdof_problem if example == "sdof" else sp.threedof_problem
+    problem = make(controller, "stability").counted()
+    ls = problem.limit_state
+    u = np.random.default_rng(4).standard_normal(problem.n_random) * 0.5
+    x = problem.space.to_physical(u[None])
+    p = problem.space.as_mapping(x)
+    g, G = ls.untracked_gradient(p)
+    lam = np.linalg.eigvals(ls.loop.assemble(p).A[0])
+    np.testing.assert_allclose(np.sort(g[0]), np.sort(-lam.real), rtol=1e-12)
+    assert g[0].min() == pytest.approx(ls.evaluate_system(p)[0], rel=1e-12)
+    assert g[0].min() == pytest.approx(ls.evaluate(p)[0].min(), rel=1e-12)
+    for k, name in enumerate(ls.parameter_names):
+        if problem.space[name].std == 0:
+            continue
+        h = 1e-6 * abs(float(p[name][0]))
+
+        def eig_at(v, name=name):
+            return np.linalg.eigvals(ls.loop.assemble({**p, name: np.array([v])}).A[0])
+
+        up, down = eig_at(p[name][0] + h), eig_at(p[name][0] - h)
+        for i, li in enumerate(lam):  # the perturbed eigenvalues nearest to each one
+            d = (-up[np.argmin(abs(up - li))].real + down[np.argmin(abs(down - li))].real) / (2 * h)
+            assert d == pytest.approx(G[0, i, k], rel=1e-4, abs=1e-6 * np.abs(G[0]).max()), name
+    g_u, J_u = problem.untracked_gradient_u(u)
+    assert problem.n_evaluations == 1
+    np.testing.assert_allclose(g_u, g[0])
+    assert J_u.shape == (len(lam), problem.n_random)

@@ -82,6 +82,15 @@ def test_kalman_stability_finds_the_near_design_point_unaided():
     assert best.beta == pytest.approx(4.82, abs=0.02)
     assert best.importance["m"] > 0.6 and best.importance["tau"] > 0.15
     assert best.physical
+    # the pilot search (untracked eigenvalues, one solve a step) reaches a point where this
+    # mode fails, so its search starts there, and the radius bounds the others from the start
+    pilot = res.diagnostics["pilot"]
+    assert pilot["failing"] and pilot["component"] == best.component, pilot
+    plain = robustrel.analyze(sp.sdof_problem("kalman", "stability"), "form", pilot=False)
+    assert plain.design_points[0].beta == pytest.approx(best.beta, rel=1e-6)
+    assert plain.failure_probability == pytest.approx(res.failure_probability, rel=1e-3)
+    assert res.n_evaluations < 0.7 * plain.n_evaluations, (res.n_evaluations,
+                                                           plain.n_evaluations)
 
 
 def test_mean_is_not_in_failure_and_design_point_fails():
