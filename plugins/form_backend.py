@@ -547,6 +547,19 @@ class FORMBackend(Backend):
                                              "saddle_check": False}
                                           )._searches(inner, best=best)
         probes = [s.u for _, s in inner_searches if s.converged and not s.outside]
+        if not probes and inner.has_untracked_gradient and inner.has_exact_gradient:
+            # no nested design point within reach: a failing point of the nested limit state
+            # serves as well to start the road from (it needs no component identity, so the
+            # pilot's untracked steps find one cheaply)
+            g_i, J_i = inner.untracked_gradient_u(np.zeros(problem.n_random))
+            if g_i.min() > 0:
+                pilot = pilot_search(inner, g_i, J_i, max(float(np.min(np.abs(g_i))), 1e-300),
+                                     opts, max_iterations=self.screening_iterations)
+                diag["nested_pilot"] = {"beta": float(np.linalg.norm(pilot.u)),
+                                        "failing": pilot.failing, "converged": pilot.converged,
+                                        "steps": pilot.iterations}
+                if pilot.failing or pilot.converged:
+                    probes.append(pilot.u)
         known = [s.u / np.linalg.norm(s.u) for _, s in found
                  if s.converged and np.linalg.norm(s.u) > 0]
         extra: list[tuple[int, Search]] = []

@@ -137,3 +137,17 @@ def test_monte_carlo_rms_medians_follow_the_nominal_ordering():
     # Fig. 4: Kalman < phase-corrected < LQR, near the nominal values of Table 3
     assert med["kalman"] < med["phase"] < med["lqr"]
     assert med["lqr"] == pytest.approx(0.01564, rel=0.03)
+
+
+def test_kalman_rms_displacement_follows_the_road_to_instability():
+    """No stability design point lies within the RMS window by a search from the mean, so a
+    pilot point where the loop is unstable starts the road instead; the RMS search from where
+    that road crosses the surface finds a second design point (beta 4.48) which lifts the
+    series probability towards the sampling answer (Monte Carlo, 2.8e6 samples: 3.98e-4
+    +- 3 %; importance sampling: 3.95e-4 +- 2 %)."""
+    res = robustrel.analyze(sp.sdof_problem("kalman", "rms_displacement"), "sorm")
+    assert res.diagnostics["nested_pilot"]["failing"]
+    betas = [p.beta for p in res.design_points]
+    assert betas[0] == pytest.approx(3.4126, abs=1e-3)
+    assert any(abs(b - 4.482) < 0.01 for b in betas), betas
+    assert 3.85e-4 < res.failure_probability < 4.1e-4
