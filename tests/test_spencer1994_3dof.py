@@ -106,3 +106,13 @@ def test_rms_failure_of_gamma200_accel_loop_contains_its_likeliest_instability(t
     likeliest = max(dp.probability for dp in table8["accel_feedback_g200"].design_points)
     assert res.failure_probability >= likeliest
     assert min(dp.beta for dp in res.design_points) == pytest.approx(2.247, abs=0.01)
+
+
+def test_g5000_rms_control_takes_the_road_to_instability():
+    """The acceleration loop at g = 5000: the RMS control action has a second design point
+    (beta 3.72) on the road to instability that only the nested pilot's failing point leads
+    to; without it SORM gave 7.77e-4, against Monte Carlo's 9.53e-4 +- 3 % (1e6 samples)."""
+    res = robustrel.analyze(sp.threedof_problem("accel_feedback_g5000", "rms_control"), "sorm")
+    betas = sorted(p.beta for p in res.design_points)
+    assert betas[0] == pytest.approx(3.248, abs=2e-3) and len(betas) >= 2, betas
+    assert 8.8e-4 < res.failure_probability < 1.0e-3
