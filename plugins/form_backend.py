@@ -534,23 +534,21 @@ class FORMBackend(Backend):
     def _nested_probes(self, problem: ReliabilityProblem, found: list[tuple[int, Search]],
                        g0: np.ndarray, opts: SearchOptions, messages: list[str],
                        diag: dict[str, Any]) -> list[tuple[int, Search]]:
-        """Searches started where the segment from the mean to a nested design point crosses
-        ``g = 0`` (see :meth:`LimitState.nested_failure_modes`)."""
+        """Searches started where the segment from the mean to a failing point of the nested
+        limit state crosses ``g = 0`` (see :meth:`LimitState.nested_failure_modes`).
+
+        Any point that fails the nested limit state fails this one, so the road needs no
+        component identity: the pilot's untracked steps
+        (:func:`~robustrel.plugins.design_point_search.pilot_search`) find one cheaply, and
+        where they find none (or the nested limit state has no untracked functions) the
+        nested design points within the window serve, found by component searches without
+        their safety nets."""
         inner = problem.nested()
         if inner is None or g0.min() <= 0:
             return []
         best = min((float(np.linalg.norm(s.u)) for _, s in found if s.converged), default=np.inf)
-        # the inner search only needs the nested design points that can lie within the window
-        # of this limit state's best point, and none of its own safety nets
-        inner_searches, _, _ = type(self)(**{**self.get_options(), "use_nested": False,
-                                             "n_directions": 0, "n_probes": 0,
-                                             "saddle_check": False}
-                                          )._searches(inner, best=best)
-        probes = [s.u for _, s in inner_searches if s.converged and not s.outside]
-        if not probes and inner.has_untracked_gradient and inner.has_exact_gradient:
-            # no nested design point within reach: a failing point of the nested limit state
-            # serves as well to start the road from (it needs no component identity, so the
-            # pilot's untracked steps find one cheaply)
+        probes: list[np.ndarray] = []
+        if inner.has_untracked_gradient and inner.has_exact_gradient:  # the pilot's point
             g_i, J_i = inner.untracked_gradient_u(np.zeros(problem.n_random))
             if g_i.min() > 0:
                 pilot = pilot_search(inner, g_i, J_i, max(float(np.min(np.abs(g_i))), 1e-300),
@@ -560,6 +558,12 @@ class FORMBackend(Backend):
                                         "steps": pilot.iterations}
                 if pilot.failing or pilot.converged:
                     probes.append(pilot.u)
+        if not probes:  # nested design points: only those within this one's window matter
+            inner_searches, _, _ = type(self)(**{**self.get_options(), "use_nested": False,
+                                                 "n_directions": 0, "n_probes": 0,
+                                                 "saddle_check": False}
+                                              )._searches(inner, best=best)
+            probes = [s.u for _, s in inner_searches if s.converged and not s.outside]
         known = [s.u / np.linalg.norm(s.u) for _, s in found
                  if s.converged and np.linalg.norm(s.u) > 0]
         extra: list[tuple[int, Search]] = []
