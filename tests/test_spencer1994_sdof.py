@@ -140,11 +140,11 @@ def test_monte_carlo_rms_medians_follow_the_nominal_ordering():
 
 
 def test_kalman_rms_displacement_follows_the_road_to_instability():
-    """No stability design point lies within the RMS window by a search from the mean, so a
-    pilot point where the loop is unstable starts the road instead; the RMS search from where
-    that road crosses the surface finds a second design point (beta 4.48) which lifts the
-    series probability towards the sampling answer (Monte Carlo, 2.8e6 samples: 3.98e-4
-    +- 3 %; importance sampling: 3.95e-4 +- 2 %)."""
+    """A pilot point where the loop is unstable starts the road to instability (the nested
+    stability searches from the mean reach no design point within the RMS window); the RMS
+    search from where that road crosses the surface finds a second design point (beta 4.48)
+    which lifts the series probability towards the sampling answer (Monte Carlo, 2.8e6
+    samples: 3.98e-4 +- 3 %; importance sampling: 3.95e-4 +- 2 %; 3.83e-4 without it)."""
     res = robustrel.analyze(sp.sdof_problem("kalman", "rms_displacement"), "sorm")
     assert res.diagnostics["nested_pilot"]["failing"]
     betas = [p.beta for p in res.design_points]
