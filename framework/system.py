@@ -2,9 +2,10 @@
 
 Each component i is represented by its reliability index ``beta_i`` and unit design-point
 direction ``alpha_i``; the linearised failure events are ``{alpha_i . U >= beta_i}`` with
-correlations ``rho_ij = alpha_i . alpha_j``.  Their union is integrated with SciPy's multivariate
-normal CDF (Genz' algorithm), written as a sum of disjoint events so that tiny probabilities keep
-their relative accuracy.
+correlations ``rho_ij = alpha_i . alpha_j``.  Their union is written as a sum of disjoint events
+so that tiny probabilities keep their relative accuracy; the orthant of each is Owen's exact
+formula for two variables (SciPy's Owen's T function) and SciPy's multivariate normal CDF (Genz'
+algorithm) for more.  The system direction is the analytic gradient of the union.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import stats
+from scipy import special, stats
 
 __all__ = ["SeriesSystem", "series_system"]
 
@@ -36,10 +37,48 @@ class SeriesSystem:
                 "correlation": self.correlation.tolist(), "alpha": self.alpha.tolist()}
 
 
+def _bivariate_cdf(h: float, k: float, rho: float) -> float:
+    """P(Z1 <= h, Z2 <= k) for standard normals of correlation ``rho``, by Owen's (1956) formula
+    ``Phi(h)/2 + Phi(k)/2 - T(h, a_h) - T(k, a_k) - delta`` with SciPy's Owen's T function.
+
+    Exact to rounding: with the half that Owen's ``delta`` cancels taken into the tail of the
+    positive argument, no term exceeds the largest of ``Phi`` and ``1 - Phi`` at ``h`` and
+    ``k`` that is below 1/2, so the absolute error is a few ulps of it, and a union or a
+    Ditlevsen bound that contains that probability keeps its relative accuracy.  SciPy's
+    multivariate normal CDF (randomised quasi-Monte Carlo in every dimension) costs some 100
+    times more for two variables and is not reproducible.
+    """
+    rho = float(np.clip(rho, -1.0 + 1e-15, 1.0 - 1e-15))
+    if h == 0.0 and k == 0.0:
+        return 0.25 + float(np.arcsin(rho)) / (2.0 * np.pi)
+    s = np.sqrt((1.0 - rho) * (1.0 + rho))
+
+    def slope(x: float, y: float) -> float:  # (y - rho x) / (x s), +-inf at x = 0
+        num = y - rho * x
+        if x == 0.0:
+            return float(np.copysign(np.inf, num))
+        return num / (x * s)
+
+    t_h, t_k = special.owens_t(h, slope(h, k)), special.owens_t(k, slope(k, h))
+    if h * k < 0:  # delta = 1/2 goes with the positive one: Phi(x)/2 - 1/2 = -Phi(-x)/2, so
+        pos, neg = (h, k) if h > 0 else (k, h)  # no term is of order 1 when the value is small
+        value = 0.5 * special.ndtr(neg) - 0.5 * special.ndtr(-pos) - t_h - t_k
+    else:  # (with one of them 0 and the other negative, the quarters cancel exactly)
+        delta = 0.5 if (h * k == 0 and h + k < 0) else 0.0
+        value = 0.5 * (special.ndtr(h) + special.ndtr(k)) - t_h - t_k - delta
+    return float(np.clip(value, 0.0, min(special.ndtr(h), special.ndtr(k))))
+
+
 def _orthant(upper: np.ndarray, cov: np.ndarray, scale: float) -> float:
-    """P(Z <= upper) for Z ~ N(0, cov), computed to an absolute error far below ``scale``."""
+    """P(Z <= upper) for Z ~ N(0, cov), computed to an absolute error far below ``scale``
+    (for two variables: a few ulps of the larger of ``Phi(upper_i)`` and ``1 - Phi(upper_i)``,
+    see :func:`_bivariate_cdf`).  A variable of zero variance is a constant."""
+    sd = np.sqrt(np.maximum(np.diag(cov), 1e-300))
     if len(upper) == 1:
-        return float(stats.norm.cdf(upper[0] / np.sqrt(cov[0, 0])))
+        return float(special.ndtr(upper[0] / sd[0]))
+    if len(upper) == 2:
+        return _bivariate_cdf(float(upper[0] / sd[0]), float(upper[1] / sd[1]),
+                              float(cov[0, 1] / (sd[0] * sd[1])))
     abseps = max(scale * 1e-6, 1e-300)
     return float(stats.multivariate_normal.cdf(upper, mean=np.zeros(len(upper)), cov=cov,
                                                allow_singular=True, abseps=abseps, releps=1e-6,
@@ -100,17 +139,15 @@ def series_system(betas: Any, alphas: Any) -> SeriesSystem:
     if m == 1:
         alpha_sys = a[0].copy()
     else:
-        # d p_sys / d beta_i by central differences of the union (a small multiple of the
-        # integration tolerance), then chain through d beta_i / d delta_k = -alpha_ik
-        h = 1e-3
+        # d p_sys / d beta_i = -phi(beta_i) P(no other component fails | Z_i = beta_i), an
+        # orthant of the conditional normal; then chain through d beta_i / d delta_k = -alpha_ik
         dp = np.empty(m)
         for i in range(m):
-            bp, bm = b.copy(), b.copy()
-            bp[i] += h
-            bm[i] -= h
-            op, om = np.argsort(bp), np.argsort(bm)
-            hi, lo = _union(bp[op], R[np.ix_(op, op)]), _union(bm[om], R[np.ix_(om, om)])
-            dp[i] = (hi - lo) / (2 * h)
+            rest = [j for j in range(m) if j != i]
+            r = R[rest, i]
+            cond = R[np.ix_(rest, rest)] - np.outer(r, r)
+            dp[i] = -stats.norm.pdf(b[i]) * _orthant(b[rest] - r * b[i], cond,
+                                                     float(stats.norm.pdf(b[i])))
         grad = -(dp[:, None] * a).sum(axis=0)  # d p_sys / d delta; failure grows along it
         norm = np.linalg.norm(grad)
         alpha_sys = grad / norm if norm > 0 else a[0].copy()

@@ -30,11 +30,18 @@ def test_dominant_component_dominates_the_system_direction():
     np.testing.assert_allclose(r.alpha, expected, rtol=1e-3, atol=1e-6)
 
 
-def test_system_direction_matches_a_finite_difference_of_the_exact_probability():
-    a = np.array([[0.8, 0.6, 0.0], [0.0, 0.6, 0.8]])
-    b = np.array([2.2, 2.4])
+@pytest.mark.parametrize(("b", "a", "tol"), [
+    ([2.2, 2.4], [[0.8, 0.6, 0.0], [0.0, 0.6, 0.8]], 1e-7),  # bivariate: exact to rounding
+    # three: the difference quotient of SciPy's randomised trivariate integral is the noisy one
+    ([2.2, 2.4, 2.9], [[0.8, 0.6, 0.0], [0.0, 0.6, 0.8], [0.6, 0.0, -0.8]], 1e-3),
+])
+def test_system_direction_matches_a_finite_difference_of_the_exact_probability(b, a, tol):
+    """The direction is the analytic gradient (d p / d beta_i = -phi(beta_i) times the
+    conditional probability that the others are safe); here against central differences of
+    the probability itself."""
+    a, b = np.array(a), np.array(b)
     r = series_system(b, a)
-    h = 1e-3
+    h = 1e-4 if len(b) == 2 else 1e-2
     grad = []
     for k in range(3):
         d = np.zeros(3)
@@ -43,7 +50,33 @@ def test_system_direction_matches_a_finite_difference_of_the_exact_probability()
         dn = series_system(b + a @ d, a).probability
         grad.append((up - dn) / (2 * h))
     grad = np.array(grad)
-    np.testing.assert_allclose(r.alpha, grad / np.linalg.norm(grad), atol=2e-3)
+    np.testing.assert_allclose(r.alpha, grad / np.linalg.norm(grad), atol=tol)
+
+
+def test_bivariate_orthant_against_scipy_and_tail_quadrature():
+    """Owen's formula: within rounding of SciPy's (tight) multinormal CDF over the plane, and in
+    the far tails of a union's disjoint term ``P(Z1 >= b2, Z2 <= b1)`` within a few ulps of
+    ``1 - Phi(b1)`` (the union it enters is at least that), against adaptive quadrature."""
+    from scipy import integrate
+
+    from robustrel.system import _bivariate_cdf
+
+    rng = np.random.default_rng(0)
+    for i in range(60):
+        h, k = rng.uniform(-4, 4, 2)
+        h = 0.0 if i % 10 == 0 else h
+        rho = rng.uniform(-0.99, 0.99)
+        ref = stats.multivariate_normal.cdf([h, k], cov=[[1, rho], [rho, 1]], abseps=1e-12,
+                                            releps=1e-10, rng=1)
+        assert _bivariate_cdf(h, k, rho) == pytest.approx(ref, abs=1e-11)
+    assert _bivariate_cdf(0.0, 0.0, 0.5) == pytest.approx(1.0 / 3.0, rel=1e-14)
+    for b1, b2, rho in [(3.0, 6.0, 0.3), (5.0, 7.0, -0.5), (6.0, 6.5, 0.99), (3.0, 6.0, 0.95)]:
+        s = np.sqrt(1 - rho ** 2)
+        ref = integrate.quad(lambda z, b1=b1, rho=rho, s=s:
+                             stats.norm.pdf(z) * stats.norm.cdf((b1 - rho * z) / s),
+                             b2, np.inf, epsabs=0, epsrel=1e-12)[0]
+        got = _bivariate_cdf(-b2, b1, -rho)
+        assert abs(got - ref) <= 1e-13 * stats.norm.sf(b1), (b1, b2, rho, got, ref)
 
 
 def test_a_component_beyond_double_precision_adds_nothing_and_no_warning():
