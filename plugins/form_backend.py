@@ -280,9 +280,13 @@ class FORMBackend(Backend):
             best, order = self._piloted(problem, g0, J0, opts, order, start, best, diag)
 
         def beyond() -> float:
-            """Where a search stops before evaluating: past the window of the best point, and
-            past twice its index (a search may wander out before it comes back)."""
-            return max(best + self.window, 2.0 * best)
+            """Where a search stops before evaluating: past the window of the best point (or
+            of the pilot's bound).  Until the pilot search started the nearest component
+            near its point, twice the best index was allowed too, so that a search could wander
+            out and come back (the SDOF Kalman loop's 6.8 Hz mode); with the pilot that slack
+            only cost evaluations (the three-story state-feedback loop: 2,424 -> 1,265, and a
+            kink point at 8.17 no longer kept unconverged)."""
+            return best + self.window
 
         def far(j: int, reach: float) -> bool:
             if reach > best + self.window:
