@@ -159,22 +159,25 @@ def output_variance_batch(A: np.ndarray, E: np.ndarray, S: np.ndarray,
     # finite sample is carried along (no copies) and the unstable ones are dropped at the end
     _, T = scipy.linalg.matrix_balance(Af[stable].mean(axis=0), permute=False, separate=True)
     d = T[0]
+    # (the columns need no normalising: each term pairs a column of V with the same row of
+    # V^-1, so their scales cancel, and the solve's pivoting does not depend on them)
     Vb = V / d[None, :, None]
-    Vb /= np.sqrt(np.einsum("bij,bij->bj", Vb.real, Vb.real)
-                  + np.einsum("bij,bij->bj", Vb.imag, Vb.imag))[:, None, :]
     Ef = E[finite] if finite.size < N else E
     Cf = C[finite] if finite.size < N else C
     with np.errstate(all="ignore"):
         B = np.linalg.solve(Vb, (Ef / d[None, :, None]).astype(complex))  # (k, n, l)
         W = (Cf * d[None, None, :]) @ Vb  # (k, m, n)
-        if B.shape[2] == 1:  # B S B^H is an outer product
-            BSB = (S[0, 0] * B[:, :, 0])[:, :, None] * np.conj(B[:, None, :, 0])
+        M = 1.0 / (lam[:, :, None] + np.conj(lam[:, None, :]))  # (k, n, n)
+        if B.shape[2] == 1:  # one disturbance: B S B^H is an outer product, so with
+            z = W * (np.sqrt(S[0, 0]) * B[:, None, :, 0])  # z_ki = W_ki B_i sqrt(S)
+            var = -2.0 * np.pi * np.einsum("bki,bij,bkj->bk", z, M, np.conj(z)).real
+            az = np.abs(z)
+            size = 2.0 * np.pi * np.einsum("bki,bij,bkj->bk", az, np.abs(M), az)
         else:
-            BSB = B @ S @ np.conj(np.swapaxes(B, 1, 2))
-        G = BSB / (lam[:, :, None] + np.conj(lam[:, None, :]))
-        var = -2.0 * np.pi * np.einsum("bki,bij,bkj->bk", W, G, np.conj(W)).real
-        aW = np.abs(W)
-        size = 2.0 * np.pi * np.einsum("bki,bij,bkj->bk", aW, np.abs(G), aW)
+            G = (B @ S @ np.conj(np.swapaxes(B, 1, 2))) * M
+            var = -2.0 * np.pi * np.einsum("bki,bij,bkj->bk", W, G, np.conj(W)).real
+            aW = np.abs(W)
+            size = 2.0 * np.pi * np.einsum("bki,bij,bkj->bk", aW, np.abs(G), aW)
         good = (stable & np.isfinite(var).all(axis=1) & np.isfinite(size).all(axis=1)
                 & (size <= _CANCELLATION_LIMIT * np.maximum(np.abs(var), 1e-300)).all(axis=1))
     idx = finite
