@@ -524,7 +524,7 @@ class FORMBackend(Backend):
                 start, g_start, J_start = batch.start(problem, int(i), j, opts.gradient_step)
                 s = find_design_point(problem, j, start, g_start, J_start, scale, opts,
                                       max_iterations=self.max_iterations, fallback=False,
-                                      avoid=known)
+                                      avoid=known, abandon_beyond=best + self.window)
                 b = float(np.linalg.norm(s.u))
                 new = s.converged and b <= best + self.window and not any(
                     _same_point(s.u, c) for c in known)
@@ -591,7 +591,7 @@ class FORMBackend(Backend):
                 gs, Js = problem.gradient_u(start, step=opts.gradient_step, components=[j])
                 g_start, J_start = float(gs[0]), Js[0]
             s = find_design_point(problem, j, start, g_start, J_start, max(abs(g0[j]), 1e-300),
-                                  opts,
+                                  opts, abandon_beyond=best + self.window,
                                   avoid=[o.u for jj, o in found if jj == j and o.converged])
             if s.abandoned:
                 report.append({"probe_beta": float(np.linalg.norm(up)), "skipped":
@@ -667,6 +667,7 @@ class FORMBackend(Backend):
                 gs, Js = problem.gradient_u(pts[i], step=opts.gradient_step, components=[j])
                 start, g_s, J_s = pts[i], float(gs[0]), Js[0]
             s = find_design_point(problem, j, start, g_s, J_s, max(abs(g0[j]), 1e-300), opts,
+                                  abandon_beyond=best + self.window,
                                   avoid=[o.u for jj, o in found if jj == j and o.converged])
             if s.abandoned:
                 messages.append(f"directional check: the limit state fails at |u| = "
