@@ -3,7 +3,14 @@
 Every analysis goes through a :class:`robustrel.ReliabilityProblem` built afresh for the run
 (``robustrel.examples.spencer1994.sdof_problem``), so both tools are charged by the same
 counter for every limit-state point they ask for, and no run inherits another's warm start.
-``robustrel.analyze(problem, name, seed=0)`` is timed around the call.
+``robustrel.analyze(problem, name, seed=0)`` is timed around the call; each analysis is run
+``--repeat`` times (3), each time on a fresh problem, and the shortest wall time is kept (as
+``timeit`` does: on this noisy machine a single run can take three times as long), after
+checking that every repeat gave the same answer and count.  ``--malloc-top-pad MB`` asks glibc
+(``mallopt(M_TOP_PAD)``) to keep that much free memory at the top of the heap, for both tools
+alike: robustrel's many small NumPy temporaries otherwise make the heap shrink and grow again,
+and the page faults make its wall times vary by up to 3x from run to run (OpenTURNS' hardly
+move); off by default, so that the default numbers are what a user's process sees.
 
 Printed: one row per case with evaluations and wall time of every method of both tools, then a
 summary with the median evaluations of FORM+SORM per tool, the wall-time ratio robustrel SORM /
@@ -20,6 +27,7 @@ Run ``python benchmarks/peers.py [--json FILE]``; OpenTURNS is skipped when not 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import statistics
 import sys
@@ -44,6 +52,16 @@ TABLES = {"stability": "table4_stability", "rms_displacement": "table5_rms_displ
           "rms_control": "table6_rms_control"}
 #: Relative tolerance on beta for an answer to count as right.
 RIGHT_TOLERANCE = 0.01
+
+
+def set_top_pad(megabytes: float) -> None:
+    """``mallopt(M_TOP_PAD, megabytes)`` through glibc (a no-op elsewhere, with a note)."""
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        ok = libc.mallopt(-2, int(megabytes * 1024 * 1024))  # M_TOP_PAD = -2
+    except OSError:
+        ok = 0
+    print(f"malloc top pad {megabytes:g} MB: {'set' if ok else 'not available here'}")
 
 
 def have_openturns() -> bool:
@@ -270,9 +288,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "'{\"n_probes\": 0}' (their defaults unless given)")
     parser.add_argument("--no-rare-event", action="store_true",
                         help="skip importance sampling on the p ~ 1e-11 three-story case")
+    parser.add_argument("--malloc-top-pad", type=float, default=0.0, metavar="MB",
+                        help="glibc M_TOP_PAD for this process, both tools alike (off)")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="runs of each analysis, shortest wall time kept (3)")
     parser.add_argument("--cases", nargs="*", metavar="LS/CONTROLLER",
                         help="subset of cases, e.g. stability/kalman (all nine by default)")
     args = parser.parse_args(argv)
+    if args.malloc_top_pad > 0:
+        set_top_pad(args.malloc_top_pad)
 
     backends = list(ROBUSTREL_METHODS)
     if args.no_openturns:
@@ -292,7 +316,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     for ls, c in cases:
         for backend in backends:
             opts = args.robustrel_options if backend in ("form", "sorm") else None
-            rec = run_one(ls, c, backend, args.seed, opts)
+            runs = [run_one(ls, c, backend, args.seed, opts) for _ in range(max(1, args.repeat))]
+            rec = min(runs, key=lambda r: r["wall_s"])
+            same = {(r["beta"], r["n_evaluations"], r["status"]) for r in runs}
+            if len(same) > 1:
+                raise SystemExit(f"{ls}/{c} {backend}: repeats differ: {sorted(map(str, same))}")
+            rec["wall_s_repeats"] = [r["wall_s"] for r in runs]
             records.append(rec)
             print(f"  {rec['case']:<24} {rec['tool']:<10} {rec['method']:<7} "
                   f"beta={rec['beta'] if rec['beta'] is None else round(rec['beta'], 4)!s:<8} "
@@ -313,6 +342,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"\ntotal benchmark time {total:.1f} s")
     if args.json:
         doc = {"benchmark": "peers", "machine": machine(), "seed": args.seed,
+               "repeat": args.repeat, "malloc_top_pad_mb": args.malloc_top_pad,
                "robustrel_options": args.robustrel_options, "right_tolerance": RIGHT_TOLERANCE,
                "records": records, "summary": summary, "rare_event_is": rare,
                "total_s": round(total, 2)}
