@@ -175,6 +175,13 @@ class ReliabilityProblem:
 
     def _to_u(self, G: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Derivatives (N, m, len(parameter_names)) in physical parameters to u-space."""
+        space = self.space
+        if space._normal_parts is not None and space._cholesky is None:
+            # independent normal marginals: d x_i / d u_i is the standard deviation
+            read = self.limit_state.parameter_names
+            cols = [read.index(n) if n in read else -1 for n in space.random_names]
+            out = np.where(np.array(cols) >= 0, G[:, :, cols], 0.0)
+            return out * space._normal_parts[:, 1]
         names = self.space.names
         Gx = np.zeros((*G.shape[:2], self.space.n_parameters))
         Gx[:, :, [names.index(n) for n in self.limit_state.parameter_names]] = G

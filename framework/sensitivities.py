@@ -57,21 +57,25 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
     steps = rel_step * np.maximum(np.abs(X[:, where]), 1e-3)  # (N, P)
     # copies ordered (base if asked,) (parameter k, sign +/-, sample): (2 P + b) N samples
     b = 1 if with_base else 0
-    Xb = np.tile(X, (2 * P + b, 1)).reshape(2 * P + b, N, len(keys))
-    for k, c in enumerate(where):
-        Xb[2 * k + b, :, c] += steps[:, k]
-        Xb[2 * k + b + 1, :, c] -= steps[:, k]
+    Xb = np.broadcast_to(X, (2 * P + b, N, len(keys))).copy()
+    if P:
+        kk, cols_p = b + 2 * np.arange(P), np.array(where)
+        Xb[kk, :, cols_p] += steps.T  # (P, N): parameter k's column in its + copies
+        Xb[kk + 1, :, cols_p] -= steps.T
     Xb = Xb.reshape(-1, len(keys))
     big = {k: Xb[:, i] for i, k in enumerate(keys)}
     total = (2 * P + b) * N
-    first = build({k: v[:_BLOCK] for k, v in big.items()})
-    arrays = [np.empty((total, *f.shape[1:]), dtype=f.dtype) for f in first]
-    for arr, f in zip(arrays, first, strict=True):
-        arr[: len(f)] = f
-    for i in range(_BLOCK, total, _BLOCK):  # blocks of copies keep large matrices in cache
-        for arr, f in zip(arrays, build({k: v[i:i + _BLOCK] for k, v in big.items()}),
-                          strict=True):
-            arr[i:i + len(f)] = f
+    if total <= _BLOCK:  # one call
+        arrays = list(build(big))
+    else:
+        first = build({k: v[:_BLOCK] for k, v in big.items()})
+        arrays = [np.empty((total, *f.shape[1:]), dtype=f.dtype) for f in first]
+        for arr, f in zip(arrays, first, strict=True):
+            arr[: len(f)] = f
+        for i in range(_BLOCK, total, _BLOCK):  # blocks of copies keep large matrices in cache
+            for arr, f in zip(arrays, build({k: v[i:i + _BLOCK] for k, v in big.items()}),
+                              strict=True):
+                arr[i:i + len(f)] = f
     diffs = []
     if P:
         h2 = 2.0 * steps.T  # (P, N)
