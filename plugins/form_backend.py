@@ -378,6 +378,11 @@ class FORMBackend(Backend):
             gs, Js = problem.gradient_u(pilot.u, step=opts.gradient_step)
             j = int(np.argmin(gs))
             record["component"] = j
+            if not (np.isfinite(gs[j]) and np.all(np.isfinite(Js[j]))):
+                record["evaluations"] = problem.n_evaluations - n0
+                record["messages"].append("no finite value or gradient at the pilot's point")
+                diag["pilot"] = record
+                return best, order
             if j in order:
                 start[j] = (pilot.u.copy(), float(gs[j]), Js[j])
                 order = [j] + [k for k in order if k != j]
