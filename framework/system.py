@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 from scipy import special, stats
 
+from .errors import AnalysisError
+
 __all__ = ["SeriesSystem", "series_system"]
 
 
@@ -48,7 +50,17 @@ def _bivariate_cdf(h: float, k: float, rho: float) -> float:
     multivariate normal CDF (randomised quasi-Monte Carlo in every dimension) costs some 100
     times more for two variables and is not reproducible.
     """
-    rho = float(np.clip(rho, -1.0 + 1e-15, 1.0 - 1e-15))
+    rho = float(np.clip(rho, -1.0, 1.0))
+    if np.isnan(h) or np.isnan(k) or np.isnan(rho):
+        return float("nan")
+    if h == -np.inf or k == -np.inf:
+        return 0.0
+    if h == np.inf or k == np.inf:  # the other one's marginal
+        return float(special.ndtr(min(h, k)))
+    if rho == 1.0:  # Z2 = Z1
+        return float(special.ndtr(min(h, k)))
+    if rho == -1.0:  # Z2 = -Z1: -k <= Z1 <= h
+        return float(max(0.0, special.ndtr(h) - special.ndtr(-k)))
     if h == 0.0 and k == 0.0:
         return 0.25 + float(np.arcsin(rho)) / (2.0 * np.pi)
     s = np.sqrt((1.0 - rho) * (1.0 + rho))
@@ -60,11 +72,14 @@ def _bivariate_cdf(h: float, k: float, rho: float) -> float:
         return num / (x * s)
 
     t_h, t_k = special.owens_t(h, slope(h, k)), special.owens_t(k, slope(k, h))
-    if h * k < 0:  # delta = 1/2 goes with the positive one: Phi(x)/2 - 1/2 = -Phi(-x)/2, so
-        pos, neg = (h, k) if h > 0 else (k, h)  # no term is of order 1 when the value is small
+    # Owen's delta by the signs (a product of tiny arguments would underflow to zero)
+    if h != 0.0 and k != 0.0 and (h < 0) != (k < 0):
+        # delta = 1/2 goes with the positive one: Phi(x)/2 - 1/2 = -Phi(-x)/2, so no term is
+        # of order 1 when the value is small
+        pos, neg = (h, k) if h > 0 else (k, h)
         value = 0.5 * special.ndtr(neg) - 0.5 * special.ndtr(-pos) - t_h - t_k
     else:  # (with one of them 0 and the other negative, the quarters cancel exactly)
-        delta = 0.5 if (h * k == 0 and h + k < 0) else 0.0
+        delta = 0.5 if (h == 0.0 or k == 0.0) and h + k < 0 else 0.0
         value = 0.5 * (special.ndtr(h) + special.ndtr(k)) - t_h - t_k - delta
     return float(np.clip(value, 0.0, min(special.ndtr(h), special.ndtr(k))))
 
@@ -73,7 +88,18 @@ def _orthant(upper: np.ndarray, cov: np.ndarray, scale: float) -> float:
     """P(Z <= upper) for Z ~ N(0, cov), computed to an absolute error far below ``scale``
     (for two variables: a few ulps of the larger of ``Phi(upper_i)`` and ``1 - Phi(upper_i)``,
     see :func:`_bivariate_cdf`).  A variable of zero variance is a constant."""
-    sd = np.sqrt(np.maximum(np.diag(cov), 1e-300))
+    var = np.diag(cov)
+    flat = var <= 1e-14 * max(1.0, float(var.max()))
+    if flat.any() and len(upper) > 2:
+        # a variable of (numerically) zero variance is the constant 0, uncorrelated with the
+        # rest: a factor 1, 1/2 or 0 by the sign of its bound (SciPy's CDF gives NaN there)
+        factor = float(np.prod(np.where(upper[flat] > 0, 1.0,
+                                        np.where(upper[flat] < 0, 0.0, 0.5))))
+        if factor == 0.0 or flat.all():
+            return factor
+        keep = ~flat
+        return factor * _orthant(upper[keep], cov[np.ix_(keep, keep)], scale / factor)
+    sd = np.sqrt(np.maximum(var, 1e-300))
     if len(upper) == 1:
         return float(special.ndtr(upper[0] / sd[0]))
     if len(upper) == 2:
@@ -87,7 +113,7 @@ def _orthant(upper: np.ndarray, cov: np.ndarray, scale: float) -> float:
 
 def _bivariate_tail(b1: float, b2: float, rho: float) -> float:
     """P(Z1 >= b1, Z2 >= b2) for standard normals of correlation rho."""
-    rho = float(np.clip(rho, -1 + 1e-12, 1 - 1e-12))
+    rho = float(np.clip(rho, -1.0, 1.0))
     return _orthant(np.array([-b1, -b2]), np.array([[1, rho], [rho, 1]]),
                     float(stats.norm.sf(max(b1, b2))))
 
@@ -141,8 +167,10 @@ def series_system(betas: Any, alphas: Any) -> SeriesSystem:
     else:
         # d p_sys / d beta_i = -phi(beta_i) P(no other component fails | Z_i = beta_i), an
         # orthant of the conditional normal; then chain through d beta_i / d delta_k = -alpha_ik
-        dp = np.empty(m)
+        dp = np.zeros(m)
         for i in range(m):
+            if stats.norm.pdf(b[i]) == 0:  # beyond double precision: no slope
+                continue
             rest = [j for j in range(m) if j != i]
             r = R[rest, i]
             cond = R[np.ix_(rest, rest)] - np.outer(r, r)
@@ -150,6 +178,9 @@ def series_system(betas: Any, alphas: Any) -> SeriesSystem:
                                                      float(stats.norm.pdf(b[i])))
         grad = -(dp[:, None] * a).sum(axis=0)  # d p_sys / d delta; failure grows along it
         norm = np.linalg.norm(grad)
+        if not np.isfinite(norm):
+            raise AnalysisError(f"the series system's direction is not finite (betas {b}, "
+                                f"d p / d beta {dp}); report this with the design points")
         alpha_sys = grad / norm if norm > 0 else a[0].copy()
     P2 = np.zeros((m, m))
     for i in range(m):

@@ -14,6 +14,7 @@ import numpy as np
 from scipy import optimize
 
 from robustrel import ReliabilityProblem
+from robustrel.errors import ModelError
 
 __all__ = ["PilotPoint", "Search", "SearchOptions", "find_design_point", "pilot_search"]
 
@@ -248,7 +249,8 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
 @dataclass(frozen=True)
 class PilotPoint:
     """Outcome of :func:`pilot_search`: the last point, whether the system fails there, or
-    whether the steps converged on one untracked surface there, and the steps taken."""
+    whether the steps converged on one untracked surface there, and the steps taken (as many
+    points were evaluated)."""
 
     u: np.ndarray
     failing: bool
@@ -276,23 +278,28 @@ def pilot_search(problem: ReliabilityProblem, g0: np.ndarray, J0: np.ndarray,
     q = problem.n_random
     u = np.zeros(q)
     g, J = np.asarray(g0, dtype=float), np.asarray(J0, dtype=float)
-    for it in range(1, max_iterations + 1):
-        if it > 1:
-            g, J = problem.untracked_gradient_u(u)
+    for it in range(max_iterations + 1):  # it steps taken, it points evaluated
+        if it:
+            try:
+                g, J = problem.untracked_gradient_u(u)
+            except (ModelError, np.linalg.LinAlgError) as exc:  # e.g. a defective matrix
+                return PilotPoint(u, False, False, it, (f"no untracked gradient: {exc}",))
             if np.min(g) <= 0:
-                return PilotPoint(u, True, False, it - 1)
+                return PilotPoint(u, True, False, it)
         norms = np.linalg.norm(J, axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
             index = np.where((norms > 0) & np.isfinite(g), (g - J @ u) / norms, np.inf)
         index = np.where(index > 0, index, np.inf)  # planes with the mean on their safe side
         k = int(np.argmin(index))
         if not np.isfinite(index[k]):
-            return PilotPoint(u, False, False, it - 1, ("no tangent plane has the mean on its safe "
-                                                  "side",))
+            return PilotPoint(u, False, False, it, ("no tangent plane has the mean on its safe "
+                                                    "side",))
         residual, alignment = _checks(u, float(g[k]), J[k], g_scale)
-        if it > 1 and residual < options.tol_residual and alignment < options.tol_alignment:
-            return PilotPoint(u, False, True, it - 1)
+        if it and residual < options.tol_residual and alignment < options.tol_alignment:
+            return PilotPoint(u, False, True, it)
+        if it == max_iterations:
+            break
         u = -index[k] * J[k] / norms[k]
         if options.stop_outside_physical and not problem.is_physical(u[None, :])[0][0]:
-            return PilotPoint(u, False, False, it, ("left the physical domain",))
+            return PilotPoint(u, False, False, it + 1, ("left the physical domain",))
     return PilotPoint(u, False, False, max_iterations, (f"reached {max_iterations} steps",))

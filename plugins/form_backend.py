@@ -383,11 +383,13 @@ class FORMBackend(Backend):
                 record["messages"].append("no finite value or gradient at the pilot's point")
                 diag["pilot"] = record
                 return best, order
-            if j in order:
+            if j not in order:  # max_components left it out: its point bounds nothing here
+                record["messages"].append(f"component {j} fails there but is not searched")
+            else:
                 start[j] = (pilot.u.copy(), float(gs[j]), Js[j])
                 order = [j] + [k for k in order if k != j]
-            if float(gs[j]) <= opts.tol_residual * max(abs(float(g0[j])), 1e-300):
-                best = min(best, float(np.linalg.norm(pilot.u)))  # the system fails there
+                if float(gs[j]) <= opts.tol_residual * max(abs(float(g0[j])), 1e-300):
+                    best = min(best, float(np.linalg.norm(pilot.u)))  # the system fails there
         record["evaluations"] = problem.n_evaluations - n0
         diag["pilot"] = record
         return best, order
@@ -565,8 +567,10 @@ class FORMBackend(Backend):
                 diag["nested_pilot"] = {"beta": float(np.linalg.norm(pilot.u)),
                                         "failing": pilot.failing, "converged": pilot.converged,
                                         "steps": pilot.iterations}
-                if pilot.failing or pilot.converged:
+                if pilot.failing:
                     probes.append(pilot.u)
+                elif pilot.converged:  # on a surface: just beyond it, where it fails
+                    probes.append(pilot.u * (1.0 + 1e-3))
         if not probes:  # nested design points: only those within this one's window matter
             inner_searches, _, _ = type(self)(**{**self.get_options(), "use_nested": False,
                                                  "n_directions": 0, "n_probes": 0,

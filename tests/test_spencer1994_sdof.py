@@ -151,3 +151,14 @@ def test_kalman_rms_displacement_follows_the_road_to_instability():
     assert betas[0] == pytest.approx(3.4126, abs=1e-3)
     assert any(abs(b - 4.482) < 0.01 for b in betas), betas
     assert 3.85e-4 < res.failure_probability < 4.1e-4
+
+
+def test_pilot_point_of_a_component_left_out_bounds_nothing():
+    """With max_components the pilot's failing mode may not be searched at all; its point must
+    then not bound the components that are (they were all abandoned: a review finding)."""
+    res = robustrel.analyze(sp.sdof_problem("kalman", "stability"), "sorm", max_components=2)
+    plain = robustrel.analyze(sp.sdof_problem("kalman", "stability"), "sorm", max_components=2,
+                              pilot=False)
+    assert res.status == "converged"
+    assert "not searched" in res.diagnostics["pilot"]["messages"][-1]
+    assert res.failure_probability == pytest.approx(plain.failure_probability, rel=1e-6)

@@ -91,3 +91,29 @@ def test_a_component_beyond_double_precision_adds_nothing_and_no_warning():
     assert far.lower_bound == pytest.approx(near.lower_bound, rel=1e-12)
     assert far.upper_bound == pytest.approx(near.upper_bound, rel=1e-12)
     assert far.correlation.shape == (3, 3)
+
+
+def test_degenerate_systems_keep_their_direction_and_bounds():
+    """Identical components (correlation exactly 1), a component beyond double precision among
+    three, and arguments at the edges of Owen's formula (review findings)."""
+    from robustrel.system import _bivariate_cdf
+
+    pair = series_system([2.0, 2.5], [[1, 0, 0], [0, 1, 0]])
+    doubled = series_system([2.0, 2.0, 2.5, 2.5], [[1, 0, 0], [1, 0, 0], [0, 1, 0], [0, 1, 0]])
+    np.testing.assert_allclose(doubled.alpha, pair.alpha, atol=1e-9)
+    assert doubled.probability == pytest.approx(pair.probability, rel=1e-9)
+    far = series_system([2.0, 2.5, np.inf], np.eye(3))
+    np.testing.assert_allclose(far.alpha, pair.alpha, atol=1e-9)
+    same = series_system([2.0, 2.0], [[1.0, 0.0], [1.0, 0.0]])
+    p1 = stats.norm.sf(2.0)
+    assert same.probability == pytest.approx(p1, rel=1e-14)
+    assert same.lower_bound <= same.probability * (1 + 1e-14) <= same.upper_bound * (1 + 1e-14)
+    # Owen's delta by signs, infinite arguments, correlation exactly +-1
+    expected = 0.25 + np.arcsin(0.3) / (2 * np.pi)
+    assert _bivariate_cdf(1e-200, -1e-200, 0.3) == pytest.approx(expected, rel=1e-12)
+    assert _bivariate_cdf(-1e-200, -1e-200, 0.3) == pytest.approx(expected, rel=1e-12)
+    assert _bivariate_cdf(np.inf, 1.0, 0.3) == pytest.approx(stats.norm.cdf(1.0), rel=1e-14)
+    assert _bivariate_cdf(0.0, -np.inf, 0.5) == 0.0
+    assert _bivariate_cdf(1.0, 2.0, 1.0) == pytest.approx(stats.norm.cdf(1.0), rel=1e-14)
+    assert _bivariate_cdf(1.0, 2.0, -1.0) == pytest.approx(
+        stats.norm.cdf(1.0) - stats.norm.cdf(-2.0), rel=1e-14)
