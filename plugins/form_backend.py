@@ -284,7 +284,7 @@ class FORMBackend(Backend):
             of the pilot's bound).  Until the pilot search started the nearest component
             near its point, twice the best index was allowed too, so that a search could wander
             out and come back (the SDOF Kalman loop's 6.8 Hz mode); with the pilot that slack
-            only cost evaluations (the three-story state-feedback loop: 2,424 -> 1,265, and a
+            only cost evaluations (the three-story state-feedback loop: 2,424 -> 1,266, and a
             kink point at 8.17 no longer kept unconverged)."""
             return best + self.window
 
