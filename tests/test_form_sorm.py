@@ -420,3 +420,47 @@ def test_failing_seed_steps_onto_the_nearest_tangent_plane_and_seeds_its_compone
     for res in (seeded, plain):
         assert sorted(round(p.beta, 6) for p in res.design_points) == [3.0, 4.5]
     assert seeded.failure_probability == pytest.approx(plain.failure_probability, rel=1e-9)
+
+
+class _CurvedSurfaces(_UnlabelledSurfaces):
+    """``3 - u0 + 0.1 (u1 - 0.5)^2`` and ``4.5 - u1``: the pilot needs several steps on the
+    first."""
+
+    def evaluate(self, p):
+        u0, u1 = np.asarray(p["u0"]), np.asarray(p["u1"])
+        return np.column_stack([3.0 - u0 + 0.1 * (u1 - 0.5) ** 2, 4.5 - u1])
+
+    def gradient(self, p):
+        u1 = np.asarray(p["u1"])
+        G = np.zeros((len(u1), 2, 2))
+        G[:, 0, 0], G[:, 0, 1], G[:, 1, 1] = -1.0, 0.2 * (u1 - 0.5), -1.0
+        return self.evaluate(p), G
+
+    def physical(self, p):
+        ok = np.asarray(p["u0"]) < 2.99  # a domain the first surface lies outside of
+        return ok, [] if ok.all() else ["u0 >= 2.99"]
+
+
+def test_pilot_search_budget_domain_and_planes():
+    """The pilot evaluates at most ``max_iterations`` points (the last step's included), stops
+    where it would leave the physical domain, and reports when no tangent plane has the mean on
+    its safe side."""
+    from robustrel.plugins.design_point_search import SearchOptions, pilot_search
+
+    space = ParameterSpace({"u0": normal(0.0, 1.0), "u1": normal(0.0, 1.0)})
+    prob = ReliabilityProblem(space, _CurvedSurfaces()).counted()
+    g0, J0 = prob.gradient_u(np.zeros(2))
+    free = SearchOptions(stop_outside_physical=False)
+    for budget in (1, 2, 3):
+        n0 = prob.n_evaluations
+        pilot = pilot_search(prob, g0, J0, 3.0, free, max_iterations=budget)
+        assert prob.n_evaluations - n0 == pilot.iterations <= budget
+    full = pilot_search(prob, g0, J0, 3.0, free, max_iterations=20)
+    assert full.failing or full.converged
+    assert prob.g_u(full.u[None])[0].min() <= 1e-6 * 3.0
+    boxed = pilot_search(prob, g0, J0, 3.0, SearchOptions(), max_iterations=20)
+    assert not boxed.failing and "physical domain" in boxed.messages[0]
+    # planes with the mean on their unsafe side only: nothing to step onto
+    none = pilot_search(prob, -np.abs(g0), J0, 3.0, free)
+    assert not (none.failing or none.converged) and none.iterations == 0
+    assert "safe side" in none.messages[0]
