@@ -334,11 +334,27 @@ class Stability(_LoopLimitState):
         """The closed-loop state matrices of a batch (what the stability sensitivities need)."""
         return (self.loop.assemble(q).A,)
 
+    def _sensitivities(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any, Any]:
+        """The state matrices (N, n, n) of the points ``X`` (N, P), the indices of the finite
+        ones, and their eigenvalues (F, n) and ``d lambda / d x`` (F, n, P) in LAPACK's order
+        (None where no matrix is finite): one assembly of the points with their perturbed
+        copies and one ``eig``."""
+        keys = self._keys
+        (A,), derivs = matrix_derivatives(self._matrices, dict(zip(keys, X.T, strict=True)),
+                                          keys, with_base=True)
+        finite = np.flatnonzero(np.all(np.isfinite(A), axis=(1, 2)))
+        if not finite.size:
+            return A, finite, None, None
+        lam, V = np.linalg.eig(A[finite])
+        return A, finite, lam, eigenvalue_derivatives(lam, V, [d[0][finite] for d in derivs])
+
     def _tracked_derivatives(self, p: Batch, lam_t: np.ndarray) -> np.ndarray:
         """``d lambda / d x`` (N, n, P) of the eigenvalues ``lam_t`` (N, n), in their order."""
-        (A,), derivs = matrix_derivatives(self._matrices, p, self._keys, with_base=True)
-        lam, V = np.linalg.eig(A)
-        dlam = eigenvalue_derivatives(lam, V, [d[0] for d in derivs])
+        X = _columns(p, self._keys)
+        _, finite, lam, dlam = self._sensitivities(X)
+        if finite.size != len(X):
+            raise ModelError("eigenvalue sensitivities asked at points whose closed loop is not "
+                             "finite")
         k = np.abs(lam_t[:, :, None] - lam[:, None, :]).argmin(axis=2)
         return np.take_along_axis(dlam, k[:, :, None], axis=1)
 
@@ -412,16 +428,10 @@ class Stability(_LoopLimitState):
         eigendecomposition its last step and the sensitivities."""
         keys = self._keys
         X = _columns(p, keys)
-        pf = dict(zip(keys, X.T, strict=True))
-        (final,), derivs = matrix_derivatives(self._matrices, pf, keys, with_base=True)
-        finite = np.flatnonzero(np.all(np.isfinite(final), axis=(1, 2)))
-        lam = V = None
-        if finite.size:
-            lam, V = np.linalg.eig(final[finite])
+        final, finite, lam, dlam = self._sensitivities(X)  # dlam (F, n, P)
         out, lam_t, lab_t, finite = self._track(p, X=X, final=final, first=lam)
         grad = np.zeros((*out.shape, len(keys)))
         if finite.size:
-            dlam = eigenvalue_derivatives(lam, V, [d[0][finite] for d in derivs])  # (F, n, P)
             # the continuation ends on the eigenvalues handed to it (lam), in their order
             rows = np.arange(finite.size)[:, None]
             clusters = np.arange(out.shape[1])[None, :, None]
@@ -491,17 +501,11 @@ class Stability(_LoopLimitState):
         """``-Re lambda_k`` (N, n) of every eigenvalue in LAPACK's order, with exact
         derivatives (N, n, P), no mode tracking (``-inf`` and zero where the matrix is not
         finite)."""
-        keys = self._keys
-        X = _columns(p, keys)
-        (A,), derivs = matrix_derivatives(self._matrices, dict(zip(keys, X.T, strict=True)),
-                                          keys, with_base=True)
+        A, finite, lam, dlam = self._sensitivities(_columns(p, self._keys))
         out = np.full(A.shape[:2], -np.inf)
-        grad = np.zeros((*A.shape[:2], len(keys)))
-        finite = np.flatnonzero(np.all(np.isfinite(A), axis=(1, 2)))
+        grad = np.zeros((*A.shape[:2], len(self._keys)))
         if finite.size:
-            lam, V = np.linalg.eig(A[finite])
-            out[finite] = -lam.real
-            grad[finite] = -eigenvalue_derivatives(lam, V, [d[0][finite] for d in derivs]).real
+            out[finite], grad[finite] = -lam.real, -dlam.real
         return out, grad
 
     def describe(self, p: Batch, component: int) -> dict[str, Any]:

@@ -142,11 +142,16 @@ class ReliabilityProblem:
 
         A value with its exact gradient counts as one evaluation per point.
         """
+        return self._gradient_call(self.limit_state.gradient, u)
+
+    def _gradient_call(self, fn: Any, u: Any) -> tuple[np.ndarray, np.ndarray]:
+        """``fn`` (a limit state's gradient method) at points u, counted, NaN-checked, with its
+        derivatives mapped to u-space."""
         u = np.atleast_2d(np.asarray(u, dtype=float))
         x = self.space.to_physical(u)
         ls = self.limit_state
         ls.extra_evaluations = 0
-        g, G = ls.gradient(self.space.as_mapping(x))
+        g, G = fn(self.space.as_mapping(x))
         self.counter.add(len(u) + ls.extra_evaluations)
         ls.extra_evaluations = 0
         if np.isnan(g).any() or np.isnan(G).any():
@@ -162,16 +167,9 @@ class ReliabilityProblem:
         """Values (K,) and u-space Jacobian (K, n_random) of the limit state's untracked
         functions at one point (:meth:`LimitState.untracked_gradient`), counted as one
         evaluation."""
-        u = np.atleast_2d(np.asarray(u, dtype=float))
-        x = self.space.to_physical(u)
-        ls = self.limit_state
-        ls.extra_evaluations = 0
-        g, G = ls.untracked_gradient(self.space.as_mapping(x))
-        self.counter.add(len(u) + ls.extra_evaluations)
-        ls.extra_evaluations = 0
-        if np.isnan(g).any() or np.isnan(G).any():
-            raise ModelError(f"limit state {ls.name!r} produced NaN")
-        return g[0], self._to_u(G, u, x)[0]
+        g, J = self._gradient_call(self.limit_state.untracked_gradient,
+                                   np.asarray(u, dtype=float).reshape(1, -1))
+        return g[0], J[0]
 
     def _to_u(self, G: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Derivatives (N, m, len(parameter_names)) in physical parameters to u-space."""
