@@ -274,6 +274,26 @@ def pilot_search(problem: ReliabilityProblem, g0: np.ndarray, J0: np.ndarray,
     failing or on a surface, bounds the index of the nearest design point from above.  The
     first step uses the components' planes at the mean (``g0``, ``J0``, known already).
     Written here: no library searches a series system over an unlabelled set of surfaces.
+
+    Parameters
+    ----------
+    problem : ReliabilityProblem
+        Offers :meth:`~robustrel.problem.ReliabilityProblem.untracked_gradient_u`; counts
+        every point evaluated.
+    g0, J0 : (m,) and (m, q) arrays
+        Values and u-space Jacobian of the components at the mean (their planes start it).
+    g_scale : float
+        Scale of the relative residual of the convergence test (``|g(0)|``).
+    options : SearchOptions
+        Convergence tolerances, and whether to stop at the physical domain's edge.
+    max_iterations : int
+        Most points evaluated (steps taken).
+
+    Returns
+    -------
+    PilotPoint
+        The last point, ``failing`` (some untracked function is <= 0 there) or ``converged``
+        (on one surface), the steps taken and why it stopped otherwise.
     """
     q = problem.n_random
     u = np.zeros(q)
