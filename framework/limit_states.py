@@ -324,7 +324,6 @@ class Stability(_LoopLimitState):
         self._nominal = {k: float(nominal[k]) for k in self._keys}
         self._x0 = np.array([self._nominal[k] for k in self._keys])
         self._scale = np.where(self._x0 != 0, np.abs(self._x0), 1.0)
-        self._starts = None
         # eigenvalue sensitivities at the mean: the predictor of paths that start there
         self._dlam0 = self._tracked_derivatives(self._one(self._nominal), lam[None, :])[0]
         self._starts = _WarmStarts(self._x0, self._scale, lam, tracker.start_states(1)[1][0],

@@ -14,8 +14,8 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import scipy.linalg
 
-__all__ = ["ModeTracker", "map_chunks", "output_variance_batch", "solve_lyapunov_batch",
-           "threads"]
+__all__ = ["ModeTracker", "balanced_eigenvectors", "map_chunks", "output_variance_batch",
+           "solve_lyapunov_batch", "threads"]
 
 
 def threads() -> int:
@@ -61,6 +61,20 @@ def map_chunks(fn: Callable[..., np.ndarray], *arrays: np.ndarray,
 _COND_LIMIT = 1e4
 
 
+def balanced_eigenvectors(V: np.ndarray, d: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eigenvector matrices (N, n, n) in the coordinates balanced by the diagonal similarity
+    ``d`` (n,), columns normalised, with their inverses and whether each is conditioned well
+    enough for modal formulas (1-norm condition number below ``_COND_LIMIT``, from the inverse
+    needed anyway: an SVD would cost more)."""
+    Vb = V / d[None, :, None]
+    Vb = Vb / np.linalg.norm(Vb, axis=1, keepdims=True)
+    with np.errstate(all="ignore"):
+        Vi = np.linalg.inv(Vb)
+        cond = np.abs(Vb).sum(axis=1).max(axis=1) * np.abs(Vi).sum(axis=1).max(axis=1)
+    return Vb, Vi, np.isfinite(cond) & (cond < _COND_LIMIT)
+
+
 def solve_lyapunov_batch(A: np.ndarray, Q: np.ndarray,
                          eig: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Solve ``A X + X A^T + Q = 0`` for each matrix of a stack.
@@ -87,14 +101,8 @@ def solve_lyapunov_batch(A: np.ndarray, Q: np.ndarray,
     # eigenvectors of badly scaled loops (companion-form compensators) for every sample
     _, T = scipy.linalg.matrix_balance(A.mean(axis=0), permute=False, separate=True)
     d = T[0]
-    V = V / d[None, :, None]
-    V = V / np.linalg.norm(V, axis=1, keepdims=True)
+    V, Vi, good = balanced_eigenvectors(V, d)
     Qb = Q / d[None, :, None] / d[None, None, :]
-    with np.errstate(all="ignore"):
-        Vi = np.linalg.inv(V)
-        # 1-norm condition number from the inverse we need anyway (an SVD would cost more)
-        cond = np.abs(V).sum(axis=1).max(axis=1) * np.abs(Vi).sum(axis=1).max(axis=1)
-    good = np.isfinite(cond) & (cond < _COND_LIMIT)
     X = np.empty_like(A)
     if good.any():
         Vg, Vig = V[good], Vi[good]

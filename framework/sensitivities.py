@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .linalg import solve_lyapunov_batch
+from .linalg import balanced_eigenvectors, solve_lyapunov_batch
 
 __all__ = ["eigenvalue_derivatives", "matrix_derivatives", "modal_variance_gradient",
            "rms_variance_derivatives"]
@@ -139,12 +139,6 @@ def rms_variance_derivatives(A: np.ndarray, X: np.ndarray, c: np.ndarray,
     return np.stack(cols, axis=1)
 
 
-#: Largest 1-norm condition number of the (balanced) eigenvector matrix for which
-#: :func:`modal_variance_gradient` works in modal coordinates; above it a sample goes to the
-#: Lyapunov route (the modal error grows like eps * cond(V)**2).
-_MODAL_COND_LIMIT = 1e4
-
-
 def modal_variance_gradient(lam: np.ndarray, V: np.ndarray, Q: np.ndarray, c: np.ndarray,
                             dA: np.ndarray, dQ: np.ndarray, dc: np.ndarray,
                             scaling: np.ndarray | None = None
@@ -176,11 +170,8 @@ def modal_variance_gradient(lam: np.ndarray, V: np.ndarray, Q: np.ndarray, c: np
     must take the Lyapunov route).
     """
     d = np.ones(V.shape[1]) if scaling is None else scaling
-    Vb = V / d[None, :, None]
-    Vb = Vb / np.linalg.norm(Vb, axis=1, keepdims=True)
+    Vb, Vi, conditioned = balanced_eigenvectors(V, d)  # as the Lyapunov solver's modal route
     with np.errstate(all="ignore"):
-        Vi = np.linalg.inv(Vb)
-        cond = np.abs(Vb).sum(axis=1).max(axis=1) * np.abs(Vi).sum(axis=1).max(axis=1)
         Qb = Q / d[None, :, None] / d[None, None, :]
         ViH = np.conj(np.swapaxes(Vi, 1, 2))
         Y = -(Vi @ Qb @ ViH) / (lam[:, :, None] + np.conj(lam[:, None, :]))
@@ -195,6 +186,6 @@ def modal_variance_gradient(lam: np.ndarray, V: np.ndarray, Q: np.ndarray, c: np
     XL = X @ L
     dvar = (np.einsum("bij,pbji->bp", L, dQ) + 2.0 * np.einsum("bij,pbji->bp", XL, dA)
             + 2.0 * np.einsum("bi,bij,pbj->bp", c, X, dc))
-    good = (np.isfinite(cond) & (cond < _MODAL_COND_LIMIT) & np.isfinite(var)
+    good = (conditioned & np.isfinite(var)
             & np.isfinite(dvar).all(axis=1))
     return var, dvar, good
