@@ -16,8 +16,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from scipy import stats
-
+from . import standard_normal
 from .backend import Backend
 from .errors import RobustrelError
 from .problem import ReliabilityProblem
@@ -80,7 +79,7 @@ def agreement(result: ReliabilityResult, reference: ReliabilityResult) -> tuple[
     p, b = reference.failure_probability, reference.beta
     form_p = reference.approximations.get("form")
     if result.method == "FORM" and result.ci is None and form_p:
-        b_form = float(-stats.norm.ppf(form_p))
+        b_form = float(-standard_normal.ppf(form_p))
         if abs(result.beta - b_form) <= BETA_TOLERANCE * abs(b_form):
             return True, ""
         return False, (f"beta = {result.beta:.4g} differs from the consensus FORM index "

@@ -12,6 +12,7 @@ import math
 import numpy as np
 from scipy import stats
 
+from . import standard_normal
 from .errors import ModelError
 
 __all__ = ["beta_from_probability", "check_sampling_budget", "clopper_pearson", "empirical_cdf"]
@@ -23,7 +24,7 @@ def beta_from_probability(p: float) -> float:
         return math.inf
     if p >= 1:
         return -math.inf
-    return float(-stats.norm.ppf(p))
+    return float(-standard_normal.ppf(p))
 
 
 def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:

@@ -311,6 +311,28 @@ class ModeTracker:
         return P.min(axis=1)
 
     @staticmethod
+    def _near_mean(lam: np.ndarray, lab: np.ndarray, vel: np.ndarray,
+                   sep: np.ndarray | None = None) -> np.ndarray:
+        """The predictor velocities (..., n) with each eigenvalue's replaced by the mean over
+        the eigenvalues of its cluster nearer to it than the cluster is to any other (itself
+        included; ``sep`` (..., n) are those distances to other clusters when the caller has
+        them).  Nearly coincident eigenvalues have individual derivatives of the order of the
+        inverse of their distance, valid only within about that distance, while their mean
+        (a trace over the group) is as smooth as the matrix: a step predicted by the
+        individual derivatives would be rejected down to the pair's own distance, one by the
+        mean moves the group as a whole, and the matching within a cluster does not matter."""
+        P = np.abs(lam[..., :, None] - lam[..., None, :])
+        same = lab[..., :, None] == lab[..., None, :]
+        if sep is None:
+            sep = np.where(same, np.inf, P).min(axis=-1)
+        near = same & (P < np.minimum(sep[..., :, None], sep[..., None, :]))
+        near |= np.eye(lam.shape[-1], dtype=bool)  # (itself even where a cluster touches)
+        if np.count_nonzero(near) == near.size // near.shape[-1]:  # only the diagonal
+            return vel
+        w = near.astype(float)
+        return np.einsum("...ij,...j->...i", w, vel) / w.sum(axis=-1)
+
+    @staticmethod
     def _match_one(lab_prev: np.ndarray, sep: np.ndarray, new: np.ndarray,
                    pred: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """:meth:`_match` for one path (a design-point search), in plain Python over the
@@ -378,7 +400,7 @@ class ModeTracker:
         lam_prev, lab_prev = np.array(start[0], dtype=complex), np.array(start[1])
         N = len(lam_prev)
         vel = (np.zeros_like(lam_prev) if velocity is None  # d lambda / dt (predictor)
-               else np.array(velocity, dtype=complex))
+               else self._near_mean(lam_prev, lab_prev, np.array(velocity, dtype=complex)))
         if N == 1:  # one path (a design-point search): the same steps without batch indexing
             lam1, lab1, solves, forced1 = self._track_one(
                 matrices_at, lam_prev[0], lab_prev[0], vel[0],
@@ -418,7 +440,7 @@ class ModeTracker:
             acc = active[ok]
             rows = np.arange(ok.sum())[:, None]
             before = lam_prev[acc][rows, src[ok]]
-            vel[acc] = (lam[ok] - before) / dt[ok][:, None]
+            vel[acc] = self._near_mean(lam[ok], labels[ok], (lam[ok] - before) / dt[ok][:, None])
             lam_prev[acc], lab_prev[acc] = lam[ok], labels[ok]
             t_prev[acc] = t_try[ok]
             step[acc] = np.minimum(2.0 * step[acc], 1.0)
@@ -459,6 +481,7 @@ class ModeTracker:
                 t_prev, step = t_try, min(2.0 * step, 1.0)
                 if t_prev < 1.0:
                     sep = self._separations(lam_prev, lab_prev)
+                    vel = self._near_mean(lam_prev, lab_prev, vel, sep)
             else:
                 step *= 0.5
                 halvings += 1

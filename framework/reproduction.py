@@ -13,8 +13,8 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
+from . import standard_normal
 from .api import analyze
 from .errors import ModelError
 from .examples import spencer1994 as sp
@@ -79,10 +79,10 @@ def reproduce_sdof(*, method: str = "sorm", formula: str = "paraboloid",
             dp = res.design_points[0]
             p1 = dp.probability
             formulas = dict(dp.details.get("sorm", {}))
-            formulas["form"] = float(stats.norm.sf(dp.beta))
+            formulas["form"] = float(standard_normal.sf(dp.beta))
             system = {"system_beta": res.beta, "system_p": res.failure_probability,
                       "n_design_points": len(res.design_points)}
-            records.append(Record(table, c, "beta", pub["beta"], float(-stats.norm.ppf(p1)),
+            records.append(Record(table, c, "beta", pub["beta"], float(-standard_normal.ppf(p1)),
                                   n_evaluations=res.n_evaluations,
                                   extra={"status": res.status, "wall_s": round(res.elapsed_s, 4),
                                          **system}))
@@ -191,7 +191,7 @@ def _point_records(table: str, controller: str, label: Any, pub: Mapping[str, An
                    names: Sequence[str], n_evaluations: int | None,
                    extra: Mapping[str, Any]) -> list[Record]:
     p = dp.probability
-    beta, imp = float(-stats.norm.ppf(p)), dp.importance
+    beta, imp = float(-standard_normal.ppf(p)), dp.importance
     extra = {**extra, **{k: dp.details[k] for k in ("frequency_hz", "mode_shape")
                          if k in dp.details}}
     grad = dp.details.get("gradient")
@@ -262,7 +262,7 @@ def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
             (dp,), (cos,) = _match([pub], res.design_points, names)
             system = {"system_beta": res.beta, "system_p": res.failure_probability,
                       "n_design_points": len(res.design_points), "status": res.status,
-                      "most_probable_beta": float(-stats.norm.ppf(
+                      "most_probable_beta": float(-standard_normal.ppf(
                           res.design_points[0].probability)), "pattern_cosine": cos}
             if cos < MATCH_COSINE:
                 dp = res.design_points[0]

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from scipy import special, stats
 
+from . import standard_normal
 from .errors import AnalysisError
 
 __all__ = ["SeriesSystem", "series_system"]
@@ -115,12 +116,12 @@ def _bivariate_tail(b1: float, b2: float, rho: float) -> float:
     """P(Z1 >= b1, Z2 >= b2) for standard normals of correlation rho."""
     rho = float(np.clip(rho, -1.0, 1.0))
     return _orthant(np.array([-b1, -b2]), np.array([[1, rho], [rho, 1]]),
-                    float(stats.norm.sf(max(b1, b2))))
+                    float(standard_normal.sf(max(b1, b2))))
 
 
 def _union(b: np.ndarray, R: np.ndarray) -> float:
     """P(union of {Z_i >= b_i}) for b sorted ascending, as a sum of disjoint events."""
-    p_i = stats.norm.sf(b)
+    p_i = standard_normal.sf(b)
     total = float(p_i[0])
     for i in range(1, len(b)):
         if p_i[i] == 0:  # beyond double precision (beta > 38): adds nothing representable
@@ -159,7 +160,7 @@ def series_system(betas: Any, alphas: Any) -> SeriesSystem:
     m = len(b)
     R = np.clip(a @ a.T, -1.0, 1.0)
     np.fill_diagonal(R, 1.0)
-    p_i = stats.norm.sf(b)
+    p_i = standard_normal.sf(b)
     # disjoint decomposition: P(U A_i) = sum_i P(A_i, not A_j for j < i)
     total = _union(b, R)
     if m == 1:
@@ -169,13 +170,13 @@ def series_system(betas: Any, alphas: Any) -> SeriesSystem:
         # orthant of the conditional normal; then chain through d beta_i / d delta_k = -alpha_ik
         dp = np.zeros(m)
         for i in range(m):
-            if stats.norm.pdf(b[i]) == 0:  # beyond double precision: no slope
+            if standard_normal.pdf(b[i]) == 0:  # beyond double precision: no slope
                 continue
             rest = [j for j in range(m) if j != i]
             r = R[rest, i]
             cond = R[np.ix_(rest, rest)] - np.outer(r, r)
-            dp[i] = -stats.norm.pdf(b[i]) * _orthant(b[rest] - r * b[i], cond,
-                                                     float(stats.norm.pdf(b[i])))
+            dp[i] = -standard_normal.pdf(b[i]) * _orthant(b[rest] - r * b[i], cond,
+                                                     float(standard_normal.pdf(b[i])))
         grad = -(dp[:, None] * a).sum(axis=0)  # d p_sys / d delta; failure grows along it
         norm = np.linalg.norm(grad)
         if not np.isfinite(norm):
@@ -190,6 +191,6 @@ def series_system(betas: Any, alphas: Any) -> SeriesSystem:
     lower = p_i[0] + sum(max(0.0, p_i[i] - P2[i, :i].sum()) for i in range(1, m))
     upper = p_i.sum() - sum(P2[i, :i].max() for i in range(1, m))
     inv = np.argsort(order)
-    return SeriesSystem(probability=total, beta=float(-stats.norm.ppf(total)),
+    return SeriesSystem(probability=total, beta=float(-standard_normal.ppf(total)),
                         lower_bound=float(lower), upper_bound=float(min(upper, 1.0)),
                         correlation=R[np.ix_(inv, inv)], alpha=alpha_sys)

@@ -24,6 +24,7 @@ from robustrel import (
     ReliabilityProblem,
     ReliabilityResult,
     series_system,
+    standard_normal,
 )
 from robustrel.errors import AnalysisError, ModelError
 
@@ -640,7 +641,7 @@ class FORMBackend(Backend):
         if n_extra:
             m = max(1, int(np.ceil(np.log2(n_extra))))
             z = stats.qmc.Sobol(q, scramble=True, seed=0).random_base2(m)[:n_extra]
-            d = stats.norm.ppf(np.clip(z, 1e-12, 1 - 1e-12))
+            d = standard_normal.ppf(np.clip(z, 1e-12, 1 - 1e-12))
             dirs.append(d / np.linalg.norm(d, axis=1, keepdims=True))
         D = np.vstack(dirs)[: n_dirs]
         radius = 0.95 * best
@@ -718,7 +719,7 @@ class FORMBackend(Backend):
             points.append(DesignPoint(
                 u=s.u, x=problem.space.to_physical(s.u[None, :])[0], alpha=alpha, beta=beta,
                 importance=dict(zip(names, (alpha ** 2).tolist(), strict=True)), component=j,
-                label=label, probability=float(stats.norm.sf(beta)), residual=s.residual,
+                label=label, probability=float(standard_normal.sf(beta)), residual=s.residual,
                 alignment=s.alignment, converged=s.converged, physical=bool(ok[0]),
                 details={"iterations": s.iterations, "search": s.method,
                          "gradient": s.grad.tolist(),

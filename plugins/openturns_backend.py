@@ -22,7 +22,6 @@ from typing import Any
 
 import numpy as np
 import openturns as ot
-from scipy import stats
 
 from robustrel import (
     Backend,
@@ -31,6 +30,7 @@ from robustrel import (
     ReliabilityProblem,
     ReliabilityResult,
     hookimpl,
+    standard_normal,
 )
 from robustrel.errors import CapabilityError, ModelError
 from robustrel.estimators import beta_from_probability, check_sampling_budget, empirical_cdf
@@ -251,7 +251,7 @@ class OpenTURNSFORM(Backend):
             u=u, x=x, alpha=alpha, beta=beta,
             importance=dict(zip(names, (alpha ** 2).tolist(), strict=True)),
             label=labels[0] if len(labels) == 1 else f"series system of {len(labels)}",
-            probability=float(stats.norm.sf(beta)), residual=float(residual),
+            probability=float(standard_normal.sf(beta)), residual=float(residual),
             converged=solved and residual <= RESIDUAL_TOLERANCE, physical=bool(ok[0]),
             details={
                 "openturns_importance_factors": dict(zip(
@@ -271,7 +271,7 @@ class OpenTURNSFORM(Backend):
         return ReliabilityResult(
             method=self.method, backend=self.name,
             status="converged" if dp.converged else "not_converged",
-            failure_probability=float(stats.norm.sf(dp.beta)), beta=dp.beta,
+            failure_probability=float(standard_normal.sf(dp.beta)), beta=dp.beta,
             design_points=(dp,), importance=dict(dp.importance), messages=tuple(messages),
             diagnostics=diag)
 
@@ -346,7 +346,7 @@ def _simulate(algo: Any, fn: _SystemFunction, block_size: int, target_cov: float
     res = algo.getResult()
     p = float(res.getProbabilityEstimate())
     cov = float(res.getCoefficientOfVariation()) if p > 0 else math.inf
-    half = float(stats.norm.ppf(0.975)) * p * cov if p > 0 else 0.0
+    half = float(standard_normal.ppf(0.975)) * p * cov if p > 0 else 0.0
     n = int(res.getOuterSampling()) * int(res.getBlockSize())
     messages = []
     if target_cov is not None and not cov <= target_cov:

@@ -7,9 +7,14 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
-from robustrel import DesignPoint, ReliabilityProblem, ReliabilityResult, series_system
+from robustrel import (
+    DesignPoint,
+    ReliabilityProblem,
+    ReliabilityResult,
+    series_system,
+    standard_normal,
+)
 from robustrel.errors import ModelError
 
 from .form_backend import FORMBackend
@@ -103,10 +108,10 @@ class SORMBackend(FORMBackend):
             if any(v is None for v in vals):
                 approximations[f] = None
             else:
-                approximations[f] = series_system([-stats.norm.ppf(v) for v in vals],
+                approximations[f] = series_system([-standard_normal.ppf(v) for v in vals],
                                                   alphas).probability
         new_points.sort(key=lambda p: -p.probability)  # most probable (by SORM) first
-        betas_eq = [-stats.norm.ppf(p.probability) for p in new_points]
+        betas_eq = [-standard_normal.ppf(p.probability) for p in new_points]
         return self._result(self.method, new_points, betas_eq, messages, diag,
                             approximations=approximations, status=status)
 

@@ -9,8 +9,13 @@ paraboloid's one-dimensional integral is done by :func:`scipy.integrate.quad`).
 
 from __future__ import annotations
 
+import cmath
+import math
+
 import numpy as np
-from scipy import integrate, optimize, stats
+from scipy import integrate, optimize
+
+from robustrel import standard_normal
 
 __all__ = ["FORMULAS", "curvatures", "principal_curvatures", "sorm_probabilities"]
 
@@ -47,16 +52,16 @@ def _breitung(beta: float, k: np.ndarray) -> tuple[float | None, str]:
     if np.any(f <= 0):
         return None, (f"Breitung undefined: 1 + beta*kappa <= 0 for kappa = "
                       f"{k[f <= 0].round(4).tolist()} (beta = {beta:.4g})")
-    return float(stats.norm.sf(beta) * np.prod(f ** -0.5)), ""
+    return float(standard_normal.sf(beta) * np.prod(f ** -0.5)), ""
 
 
 def _hohenbichler(beta: float, k: np.ndarray) -> tuple[float | None, str]:
-    psi = np.exp(stats.norm.logpdf(beta) - stats.norm.logsf(beta))
+    psi = np.exp(standard_normal.logpdf(beta) - standard_normal.logsf(beta))
     f = 1.0 + psi * k
     if np.any(f <= 0):
         return None, (f"Hohenbichler undefined: 1 + psi(beta)*kappa <= 0 for kappa = "
                       f"{k[f <= 0].round(4).tolist()} (beta = {beta:.4g})")
-    return float(stats.norm.sf(beta) * np.prod(f ** -0.5)), ""
+    return float(standard_normal.sf(beta) * np.prod(f ** -0.5)), ""
 
 
 def _tvedt(beta: float, k: np.ndarray) -> tuple[float | None, str]:
@@ -64,7 +69,7 @@ def _tvedt(beta: float, k: np.ndarray) -> tuple[float | None, str]:
     if np.any(f0 <= 0) or np.any(f1 <= 0):
         return None, (f"Tvedt undefined: 1 + beta*kappa <= 0 for kappa = "
                       f"{k[(f0 <= 0) | (f1 <= 0)].round(4).tolist()} (beta = {beta:.4g})")
-    phi, Phi = stats.norm.pdf(beta), stats.norm.sf(beta)
+    phi, Phi = standard_normal.pdf(beta), standard_normal.sf(beta)
     p0 = np.prod(f0 ** -0.5)
     a1 = Phi * p0
     a2 = (beta * Phi - phi) * (p0 - np.prod(f1 ** -0.5))
@@ -98,9 +103,10 @@ def _paraboloid(beta: float, k: np.ndarray) -> tuple[float | None, str]:
     k = k[np.abs(k) > 0]
     neg = k[k < 0]
     c_max = float(np.min(-1.0 / neg)) if neg.size else np.inf
+    kl = k.tolist()
 
     def log_h(c: float) -> float:
-        return 0.5 * c * c - c * beta - 0.5 * float(np.sum(np.log1p(k * c))) - np.log(c)
+        return 0.5 * c * c - c * beta - 0.5 * sum(math.log1p(ki * c) for ki in kl) - math.log(c)
 
     # the saddle of log M(s) - s beta - log s on the real axis (convex, +inf at both ends of
     # (0, c_max)): its derivative c - beta - sum(kappa / (1 + kappa c)) / 2 - 1 / c vanishes
@@ -111,10 +117,11 @@ def _paraboloid(beta: float, k: np.ndarray) -> tuple[float | None, str]:
                                        options={"xatol": 1e-12 * max(hi, 1.0)}).x)
     scale = log_h(c)
 
-    def integrand(y: float) -> float:
-        z = complex(c, y)
-        logv = 0.5 * z * z - z * beta - 0.5 * np.sum(np.log(1.0 + k * z)) - np.log(z)
-        return float(np.exp(logv - scale).real)
+    def integrand(y: float) -> float:  # scalar complex arithmetic: NumPy's per-call cost
+        z = complex(c, y)  # would dominate at a few hundred calls of a few curvatures
+        logs = sum(cmath.log(1.0 + ki * z) for ki in kl)
+        logv = 0.5 * z * z - z * beta - 0.5 * logs - cmath.log(z)
+        return cmath.exp(logv - scale).real
 
     val, err = integrate.quad(integrand, 0.0, np.inf, limit=400, epsabs=0.0, epsrel=1e-10)
     p = float(val * np.exp(scale) / np.pi)

@@ -197,6 +197,30 @@ def test_mode_tracker_one_path_decides_as_the_batch():
         assert np.iscomplexobj(batch[1])
 
 
+def test_mode_tracker_predicts_a_nearly_double_pair_by_its_mean():
+    # -10 +- sqrt(e(t)), e = 1e-6 + 4 t, beside an isolated -3: the pair's own derivatives at
+    # t = 0 are +-1000 per unit t (1/(2 sqrt(e)) times 4) while it moves by 2; predicted by
+    # them the step would be halved some ten times, predicted by their mean (0) it is
+    # accepted at once
+    def path(idx, t):
+        return np.stack([[[-10.0, 1.0, 0.0], [1e-6 + 4.0 * tt, -10.0, 0.0], [0.0, 0.0, -3.0]]
+                         for tt in t])
+
+    tracker = ModeTracker(path(None, np.zeros(1))[0])
+    lam0 = tracker.eigenvalues
+    pair = np.abs(lam0 + 10.0) < 0.01
+    assert tracker.n_clusters == 2 and pair.sum() == 2
+    velocity = np.where(pair, 4.0 / (2e-3) * np.sign(lam0.real + 10.0), 0.0)[None, :]
+    start = tracker.start_states(1)
+    out, _, _, solves, forced = tracker.track(path, start, velocity)
+    assert solves == 1 and not forced[0]
+    np.testing.assert_allclose(np.sort(out[0]), [-8.0, -3.0])
+    # the mean replaces the pair's derivatives only: the isolated eigenvalue keeps its own
+    mean = ModeTracker._near_mean(start[0][0], start[1][0], velocity[0] + 5.0 * ~pair)
+    np.testing.assert_allclose(mean[pair], 0.0, atol=1e-9)
+    np.testing.assert_allclose(mean[~pair], 5.0)
+
+
 def test_stability_warm_starts_from_uncertain_labels_only_close_by(means, monkeypatch):
     import robustrel.limit_states as lsmod
 

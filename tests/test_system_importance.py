@@ -117,3 +117,17 @@ def test_degenerate_systems_keep_their_direction_and_bounds():
     assert _bivariate_cdf(1.0, 2.0, 1.0) == pytest.approx(stats.norm.cdf(1.0), rel=1e-14)
     assert _bivariate_cdf(1.0, 2.0, -1.0) == pytest.approx(
         stats.norm.cdf(1.0) - stats.norm.cdf(-2.0), rel=1e-14)
+
+
+def test_standard_normal_functions_are_scipy_stats_norm_bit_for_bit():
+    from scipy import stats
+
+    from robustrel import standard_normal
+
+    x = np.concatenate([np.linspace(-40.0, 40.0, 20001), [0.0, -np.inf, np.inf]])
+    for name in ("cdf", "sf", "pdf", "logpdf", "logsf"):
+        np.testing.assert_array_equal(getattr(standard_normal, name)(x),
+                                      getattr(stats.norm, name)(x), err_msg=name)
+        assert getattr(standard_normal, name)(1.5) == getattr(stats.norm, name)(1.5)
+    p = np.concatenate([np.logspace(-300, 0, 3001), [0.0, 0.5, 1.0]])
+    np.testing.assert_array_equal(standard_normal.ppf(p), stats.norm.ppf(p))
