@@ -20,7 +20,7 @@ from .response import check_spectral_density
 from .response import rms as response_rms
 from .sensitivities import (
     eigenvalue_derivatives,
-    matrix_derivatives,
+    matrix_derivatives_x,
     modal_variance_gradient,
     rms_variance_derivatives,
 )
@@ -42,8 +42,10 @@ _FORCED_REACH = 4.0
 def _columns(p: Batch, keys: Sequence[str]) -> np.ndarray:
     """The parameters ``keys`` of a batch as one (N, len(keys)) float array."""
     cols = [np.asarray(p[k], dtype=float) for k in keys]
-    n = max(c.size for c in cols)
-    return np.column_stack([c if c.shape == (n,) else np.broadcast_to(c, (n,)) for c in cols])
+    X = np.empty((max(c.size for c in cols), len(cols)))
+    for i, c in enumerate(cols):
+        X[:, i] = c  # (a scalar or a (1,) column broadcasts)
+    return X
 
 
 class _WarmStarts:
@@ -339,8 +341,8 @@ class Stability(_LoopLimitState):
         (None where no matrix is finite): one assembly of the points with their perturbed
         copies and one ``eig``."""
         keys = self._keys
-        (A,), derivs = matrix_derivatives(self._matrices, dict(zip(keys, X.T, strict=True)),
-                                          keys, with_base=True)
+        (A,), derivs = matrix_derivatives_x(self._matrices, keys, X, range(len(keys)),
+                                            with_base=True)
         finite = np.flatnonzero(np.all(np.isfinite(A), axis=(1, 2)))
         if not finite.size:
             return A, finite, None, None
@@ -563,6 +565,8 @@ class RMSResponse(_LoopLimitState):
         #: diagonal of the similarity that balances the nominal state matrix (set by prepare):
         #: the coordinates of the modal gradient
         self._scaling: np.ndarray | None = None
+        #: (disturbances, a copy of the spectral density, 2 pi S validated): see _pieces
+        self._excitation: tuple[int, Any, np.ndarray] | None = None
 
     @property
     def component_labels(self) -> tuple[str, ...]:
@@ -580,8 +584,15 @@ class RMSResponse(_LoopLimitState):
 
     def _pieces(self, q: Batch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         batch = self.loop.assemble(q)
-        S = check_spectral_density(self.spectral_density, batch.E.shape[2])
-        Q = 2.0 * np.pi * batch.E @ S @ np.swapaxes(batch.E, 1, 2)
+        n_dist, S = batch.E.shape[2], self.spectral_density
+        kept = self._excitation
+        if (kept is None or kept[0] != n_dist or type(S) is not type(kept[1])
+                or not (S == kept[1] if isinstance(S, (int, float))
+                        else np.array_equal(S, kept[1]))):  # validated once per value
+            kept = (n_dist, np.array(S, dtype=float) if isinstance(S, np.ndarray) else S,
+                    2.0 * np.pi * check_spectral_density(S, n_dist))
+            self._excitation = kept
+        Q = batch.E @ kept[2] @ np.swapaxes(batch.E, 1, 2)
         return batch.A, Q, batch.output_map([self.output])[:, 0, :]
 
     def _gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
@@ -593,25 +604,30 @@ class RMSResponse(_LoopLimitState):
         keys = list(self.parameter_names)
         xs = _columns(p, keys)
         N = len(xs)
-        q = dict(zip(keys, xs.T, strict=True))
         # one assembly of the points and their perturbed copies: values and derivatives
-        (A, Q, c), (dA, dQ, dc) = matrix_derivatives(self._pieces, q, keys, with_base=True,
-                                                     stacked=True)
+        (A, Q, c), (dA, dQ, dc) = matrix_derivatives_x(self._pieces, keys, xs, range(len(keys)),
+                                                       with_base=True, stacked=True)
         var = np.full(N, np.inf)
         dvar = np.zeros((N, len(keys)))
         finite = np.flatnonzero(np.all(np.isfinite(A), axis=(1, 2)))
         if finite.size:
-            lam, V = np.linalg.eig(A[finite])
+            lam, V = np.linalg.eig(A if finite.size == N else A[finite])
             ok = lam.real.max(axis=1) < 0
             s = finite[ok]
             if s.size:
-                lam, V = lam[ok], V[ok]
+                if s.size == N:  # every point stable (the rule): no copies
+                    pieces = (Q, c, dA, dQ, dc)
+                else:
+                    lam, V = lam[ok], V[ok]
+                    pieces = (Q[s], c[s], dA[:, s], dQ[:, s], dc[:, s])
                 if self._scaling is None or self._scaling.shape != (A.shape[1],):
                     self._scaling = scipy.linalg.matrix_balance(
                         A[s].mean(axis=0), permute=False, separate=True)[1][0]
-                v, dv, good = modal_variance_gradient(lam, V, Q[s], c[s], dA[:, s], dQ[:, s],
-                                                      dc[:, s], scaling=self._scaling)
-                var[s[good]], dvar[s[good]] = v[good], dv[good]
+                v, dv, good = modal_variance_gradient(lam, V, *pieces, scaling=self._scaling)
+                if good.all():
+                    var[s], dvar[s] = v, dv
+                else:
+                    var[s[good]], dvar[s[good]] = v[good], dv[good]
                 bad = np.flatnonzero(~good)
                 if bad.size:  # ill-conditioned eigenvectors: the Lyapunov route
                     sb = s[bad]

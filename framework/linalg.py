@@ -8,7 +8,7 @@ solver as the per-sample fallback where the eigenvectors are ill-conditioned).
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -122,6 +122,12 @@ def solve_lyapunov_batch(A: np.ndarray, Q: np.ndarray,
 _CANCELLATION_LIMIT = 1e6
 #: Samples per block of the batched kernels.
 _CHUNK = 1024
+#: One continuation path of loops up to this many states assembles the matrices of the tries
+#: that may follow a try (its halvings, and the doublings of its acceptance) together with it:
+#: at this size an assembly costs its per-call overhead, whatever the number of matrices.
+_PREFETCH_STATES = 40
+#: Tries assembled ahead: halvings, and doublings.
+_PREFETCH_HALVINGS, _PREFETCH_DOUBLINGS = 6, 4
 
 
 def output_variance_batch(A: np.ndarray, E: np.ndarray, S: np.ndarray,
@@ -453,15 +459,38 @@ class ModeTracker:
             out[:, c] = np.where(lab_prev == c, lam_prev.real, -np.inf).max(axis=1)
         return out, lam_prev, lab_prev, solves, forced
 
+    @staticmethod
+    def _tries_ahead(t_prev: float, step: float, end_known: bool,
+                     ahead: Mapping[float, np.ndarray]) -> list[float]:
+        """The try ``t_prev + step`` and those that may follow it, computed as
+        :meth:`_track_one` computes them (so they are the same floats): its halvings, and the
+        tries after it if it and the next ones are accepted; without those at ``t = 1`` when
+        the end's eigenvalues are known, and without those assembled already."""
+        ts = []
+        s = step
+        for _ in range(_PREFETCH_HALVINGS):
+            ts.append(min(1.0, t_prev + s))
+            s *= 0.5
+        t, s = ts[0], min(2.0 * step, 1.0)
+        for _ in range(_PREFETCH_DOUBLINGS):
+            if t >= 1.0:
+                break
+            t = min(1.0, t + s)
+            s = min(2.0 * s, 1.0)
+            ts.append(t)
+        return [t for t in dict.fromkeys(ts)
+                if t not in ahead and not (end_known and t >= 1.0)]
+
     def _track_one(self, matrices_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
                    lam_prev: np.ndarray, lab_prev: np.ndarray, vel: np.ndarray,
                    first: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, int, bool]:
         """:meth:`track` for one path: the eigenvalues (n,) and labels at ``t = 1``, the
         solves and whether a step was forced."""
-        index = np.zeros(1, dtype=int)
         t_prev, step, halvings, solves, forced = 0.0, 1.0, 0, 0, False
         unused = first is not None
         sep = self._separations(lam_prev, lab_prev)
+        ahead: dict[float, np.ndarray] = {}  # matrices assembled before their try
+        prefetch = self.n <= _PREFETCH_STATES
         while t_prev < 1.0:
             t_try = min(1.0, t_prev + step)
             if first is not None and t_try >= 1.0:
@@ -469,7 +498,12 @@ class ModeTracker:
                 solves += int(unused)
                 unused = False
             else:
-                lam = np.linalg.eigvals(matrices_at(index, np.array([t_try])))[0]
+                if t_try not in ahead:
+                    ts = (self._tries_ahead(t_prev, step, first is not None, ahead) if prefetch
+                          else [t_try])
+                    ahead.update(zip(ts, matrices_at(np.zeros(len(ts), dtype=int),
+                                                     np.array(ts)), strict=True))
+                lam = np.linalg.eigvals(ahead[t_try])
                 solves += 1
             dt = t_try - t_prev
             labels, src, ratio = self._match_one(lab_prev, sep, lam, lam_prev + vel * dt)

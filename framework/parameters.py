@@ -315,6 +315,10 @@ class ParameterSpace:
         # all marginals normal: x = loc + scale z, and d x / d z is constant
         parts = np.array([_norm_parts(items[i].distribution) for i in rand]) if normal else None
         object.__setattr__(self, "_normal_parts", parts)
+        # the moments, once: a frozen scipy distribution's mean() costs tens of microseconds,
+        # and every (nested) problem built on the space reads them
+        object.__setattr__(self, "_means", np.array([p.mean for p in items]))
+        object.__setattr__(self, "_stds", np.array([p.std for p in items]))
 
     # ------------------------------------------------------------------ names and moments
     @property
@@ -340,12 +344,12 @@ class ParameterSpace:
     @property
     def means(self) -> np.ndarray:
         """Mean of every parameter, shape (n_parameters,)."""
-        return np.array([p.mean for p in self.parameters])
+        return self._means.copy()  # type: ignore[attr-defined, no-any-return]
 
     @property
     def stds(self) -> np.ndarray:
         """Standard deviation of every parameter, shape (n_parameters,)."""
-        return np.array([p.std for p in self.parameters])
+        return self._stds.copy()  # type: ignore[attr-defined, no-any-return]
 
     def __getitem__(self, name: str) -> Parameter:
         for p in self.parameters:

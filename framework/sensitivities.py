@@ -20,8 +20,8 @@ import numpy as np
 
 from .linalg import balanced_eigenvectors, solve_lyapunov_batch
 
-__all__ = ["eigenvalue_derivatives", "matrix_derivatives", "modal_variance_gradient",
-           "rms_variance_derivatives"]
+__all__ = ["eigenvalue_derivatives", "matrix_derivatives", "matrix_derivatives_x",
+           "modal_variance_gradient", "rms_variance_derivatives"]
 
 Batch = Mapping[str, np.ndarray]
 
@@ -48,40 +48,52 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
     """
     keys = list(p)
     cols = [np.asarray(p[k], dtype=float) for k in keys]
-    N = max(c.size for c in cols)
-    P = len(names)
-    if P == 0 and not with_base:
+    if not names and not with_base:
         return []
-    X = np.column_stack([c if c.shape == (N,) else np.broadcast_to(c, (N,)) for c in cols])
-    where = [keys.index(n) for n in names]
+    X = np.empty((max(c.size for c in cols), len(keys)))
+    for i, c in enumerate(cols):
+        X[:, i] = c  # (a scalar or a (1,) column broadcasts)
+    return matrix_derivatives_x(build, keys, X, [keys.index(n) for n in names],
+                                rel_step=rel_step, with_base=with_base, stacked=stacked)
+
+
+def matrix_derivatives_x(build: Callable[[Batch], tuple[np.ndarray, ...]],
+                         keys: Sequence[str], X: np.ndarray, where: Sequence[int], *,
+                         rel_step: float = 1e-6, with_base: bool = False,
+                         stacked: bool = False) -> Any:
+    """:func:`matrix_derivatives` of the batch ``X`` (N, len(keys)) whose columns are the
+    parameters ``keys``, for the columns ``where``: what a limit state that holds its points
+    as one array calls, without a mapping built and taken apart again."""
+    N, K = X.shape
+    P = len(where)
     steps = rel_step * np.maximum(np.abs(X[:, where]), 1e-3)  # (N, P)
     # copies ordered (base if asked,) (parameter k, sign +/-, sample): (2 P + b) N samples
     b = 1 if with_base else 0
-    Xb = np.broadcast_to(X, (2 * P + b, N, len(keys))).copy()
+    Xb = np.empty((2 * P + b, N, K))
+    Xb[...] = X
     if P:
-        kk, cols_p = b + 2 * np.arange(P), np.array(where)
-        Xb[kk, :, cols_p] += steps.T  # (P, N): parameter k's column in its + copies
-        Xb[kk + 1, :, cols_p] -= steps.T
-    Xb = Xb.reshape(-1, len(keys))
-    big = {k: Xb[:, i] for i, k in enumerate(keys)}
+        kk = b + 2 * np.arange(P)
+        Xb[kk, :, where] += steps.T  # (P, N): parameter k's column in its + copies
+        Xb[kk + 1, :, where] -= steps.T
+    Xb = Xb.reshape(-1, K)
     total = (2 * P + b) * N
     if total <= _BLOCK:  # one call
-        arrays = list(build(big))
+        arrays = list(build({k: Xb[:, i] for i, k in enumerate(keys)}))
     else:
-        first = build({k: v[:_BLOCK] for k, v in big.items()})
+        first = build({k: Xb[:_BLOCK, i] for i, k in enumerate(keys)})
         arrays = [np.empty((total, *f.shape[1:]), dtype=f.dtype) for f in first]
         for arr, f in zip(arrays, first, strict=True):
             arr[: len(f)] = f
         for i in range(_BLOCK, total, _BLOCK):  # blocks of copies keep large matrices in cache
-            for arr, f in zip(arrays, build({k: v[i:i + _BLOCK] for k, v in big.items()}),
-                              strict=True):
+            for arr, f in zip(arrays, build({k: Xb[i:i + _BLOCK, j]
+                                             for j, k in enumerate(keys)}), strict=True):
                 arr[i:i + len(f)] = f
     diffs = []
     if P:
         h2 = 2.0 * steps.T  # (P, N)
-        for arr in arrays:
-            a4 = arr[b * N:].reshape(P, 2, N, *arr.shape[1:])
-            with np.errstate(invalid="ignore"):  # copies of non-finite samples: never read
+        with np.errstate(invalid="ignore"):  # copies of non-finite samples: never read
+            for arr in arrays:
+                a4 = arr[b * N:].reshape(P, 2, N, *arr.shape[1:])
                 diffs.append((a4[:, 0] - a4[:, 1]) / h2.reshape(P, N, *(1,) * (arr.ndim - 1)))
     if stacked:
         out: Any = tuple(diffs) if P else tuple(np.empty((0, N, *a.shape[1:])) for a in arrays)
@@ -171,21 +183,20 @@ def modal_variance_gradient(lam: np.ndarray, V: np.ndarray, Q: np.ndarray, c: np
     """
     d = np.ones(V.shape[1]) if scaling is None else scaling
     Vb, Vi, conditioned = balanced_eigenvectors(V, d)  # as the Lyapunov solver's modal route
+    dd = d[:, None] * d[None, :]
     with np.errstate(all="ignore"):
-        Qb = Q / d[None, :, None] / d[None, None, :]
         ViH = np.conj(np.swapaxes(Vi, 1, 2))
-        Y = -(Vi @ Qb @ ViH) / (lam[:, :, None] + np.conj(lam[:, None, :]))
-        Xb = (Vb @ Y @ np.conj(np.swapaxes(Vb, 1, 2))).real
-        w = np.einsum("bi,bij->bj", c * d[None, :], Vb)  # the balanced output row times V
-        Z = -(np.conj(w)[:, :, None] * w[:, None, :]) / (np.conj(lam)[:, :, None]
-                                                          + lam[:, None, :])
-        Lb = (ViH @ Z @ Vi).real
-    X = 0.5 * (Xb + np.swapaxes(Xb, 1, 2)) * d[None, :, None] * d[None, None, :]
-    L = 0.5 * (Lb + np.swapaxes(Lb, 1, 2)) / d[None, :, None] / d[None, None, :]
-    var = np.einsum("bi,bij,bj->b", c, X, c)
-    XL = X @ L
-    dvar = (np.einsum("bij,pbji->bp", L, dQ) + 2.0 * np.einsum("bij,pbji->bp", XL, dA)
-            + 2.0 * np.einsum("bi,bij,pbj->bp", c, X, dc))
-    good = (conditioned & np.isfinite(var)
-            & np.isfinite(dvar).all(axis=1))
+        den = lam[:, :, None] + np.conj(lam)[:, None, :]  # lambda_i + conj(lambda_j)
+        Y = (Vi @ (Q / dd) @ ViH) / -den
+        w = np.einsum("bi,bij->bj", c * d, Vb)  # the balanced output row times V
+        Z = (np.conj(w)[:, :, None] * w[:, None, :]) / -np.conj(den)
+        # back in the model's coordinates: X = D Xb D and L = D^-1 Lb D^-1 (their
+        # antisymmetric rounding parts change nothing below rounding)
+        X = (Vb @ Y @ np.conj(np.swapaxes(Vb, 1, 2))).real * dd
+        L = (ViH @ Z @ Vi).real / dd
+    cX = np.einsum("bi,bij->bj", c, X)
+    var = np.einsum("bj,bj->b", cX, c)
+    dvar = (np.einsum("bij,pbji->bp", L, dQ) + 2.0 * np.einsum("bij,pbji->bp", X @ L, dA)
+            + 2.0 * np.einsum("bj,pbj->bp", cX, dc))
+    good = conditioned & np.isfinite(var) & np.isfinite(dvar).all(axis=1)
     return var, dvar, good
