@@ -341,13 +341,15 @@ class Stability(_LoopLimitState):
         (None where no matrix is finite): one assembly of the points with their perturbed
         copies and one ``eig``."""
         keys = self._keys
-        (A,), derivs = matrix_derivatives_x(self._matrices, keys, X, range(len(keys)),
-                                            with_base=True)
+        (A,), (dA,) = matrix_derivatives_x(self._matrices, keys, X, range(len(keys)),
+                                           with_base=True, stacked=True)  # dA (P, N, n, n)
         finite = np.flatnonzero(np.all(np.isfinite(A), axis=(1, 2)))
         if not finite.size:
             return A, finite, None, None
-        lam, V = np.linalg.eig(A[finite])
-        return A, finite, lam, eigenvalue_derivatives(lam, V, [d[0][finite] for d in derivs])
+        if finite.size < len(A):
+            A, dA = A[finite], dA[:, finite]
+        lam, V = np.linalg.eig(A)
+        return A, finite, lam, eigenvalue_derivatives(lam, V, dA)
 
     def _tracked_derivatives(self, p: Batch, lam_t: np.ndarray) -> np.ndarray:
         """``d lambda / d x`` (N, n, P) of the eigenvalues ``lam_t`` (N, n), in their order."""

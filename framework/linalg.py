@@ -317,6 +317,21 @@ class ModeTracker:
         return P.min(axis=1)
 
     @staticmethod
+    def _separations_and_mean(lam: np.ndarray, lab: np.ndarray, vel: np.ndarray
+                              ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_separations` and :meth:`_near_mean` of one path from one table of
+        distances."""
+        P = np.abs(lam[:, None] - lam[None, :])
+        same = lab[:, None] == lab[None, :]
+        sep = np.where(same, np.inf, P).min(axis=1)
+        near = same & (P < np.minimum(sep[:, None], sep[None, :]))
+        near |= np.eye(len(lam), dtype=bool)  # (itself even where a cluster touches)
+        if np.count_nonzero(near) == len(lam):  # only the diagonal
+            return sep, vel
+        w = near.astype(float)
+        return sep, (w @ vel) / w.sum(axis=1)
+
+    @staticmethod
     def _near_mean(lam: np.ndarray, lab: np.ndarray, vel: np.ndarray,
                    sep: np.ndarray | None = None) -> np.ndarray:
         """The predictor velocities (..., n) with each eigenvalue's replaced by the mean over
@@ -333,7 +348,7 @@ class ModeTracker:
             sep = np.where(same, np.inf, P).min(axis=-1)
         near = same & (P < np.minimum(sep[..., :, None], sep[..., None, :]))
         near |= np.eye(lam.shape[-1], dtype=bool)  # (itself even where a cluster touches)
-        if np.count_nonzero(near) == near.size // near.shape[-1]:  # only the diagonal
+        if np.count_nonzero(near) == near.size // near.shape[-1]:  # only the diagonals
             return vel
         w = near.astype(float)
         return np.einsum("...ij,...j->...i", w, vel) / w.sum(axis=-1)
@@ -514,8 +529,7 @@ class ModeTracker:
                 lam_prev, lab_prev = lam.astype(complex), labels
                 t_prev, step = t_try, min(2.0 * step, 1.0)
                 if t_prev < 1.0:
-                    sep = self._separations(lam_prev, lab_prev)
-                    vel = self._near_mean(lam_prev, lab_prev, vel, sep)
+                    sep, vel = self._separations_and_mean(lam_prev, lab_prev, vel)
             else:
                 step *= 0.5
                 halvings += 1

@@ -105,14 +105,16 @@ def matrix_derivatives_x(build: Callable[[Batch], tuple[np.ndarray, ...]],
 
 
 def eigenvalue_derivatives(lam: np.ndarray, V: np.ndarray,
-                           dA: Sequence[np.ndarray]) -> np.ndarray:
+                           dA: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
     """``d lambda / d p`` (N, n, P) for eigenvalues ``lam`` (N, n), eigenvectors ``V`` (N, n, n)
-    and matrix derivatives ``dA[k]`` (N, n, n) of P parameters."""
+    and matrix derivatives ``dA[k]`` (N, n, n) of P parameters (a sequence, or one array
+    (P, N, n, n))."""
     W = np.linalg.inv(V)
     n = lam.shape[1]
     if n <= _SMALL_LOOP and len(dA):
         # small loops: every parameter in one product (Python overhead dominates there)
-        D = np.stack(dA, axis=1)  # (N, P, n, n)
+        D = (np.swapaxes(dA, 0, 1) if isinstance(dA, np.ndarray)
+             else np.stack(dA, axis=1))  # (N, P, n, n)
         WdA = W[:, None] @ D  # (N, P, n, n)
         return np.einsum("bpkl,blk->bkp", WdA, V).astype(complex, copy=False)  # V may be real
     out = np.empty((*lam.shape, len(dA)), dtype=complex)

@@ -137,7 +137,10 @@ class ShearBuilding(Structure):
                 f"{self!r} needs parameters {missing}; add them to the ParameterSpace "
                 "(deterministic(value) for fixed ones)"
             ) from None
-        return cols[0].reshape(-1, 1) if len(cols) == 1 else np.column_stack(cols)
+        out = np.empty((max(c.size for c in cols), len(cols)))
+        for i, c in enumerate(cols):
+            out[:, i] = c
+        return out
 
     def _story_matrix(self, vals: np.ndarray) -> np.ndarray:
         """Tridiagonal shear-frame matrix from story values (N, n)."""
@@ -153,10 +156,11 @@ class ShearBuilding(Structure):
         return K
 
     def _parts(self, p: Batch) -> tuple[np.ndarray, ...]:
-        m = self._stack(p, self.mass_names)
-        c = self._stack(p, self.damping_names)
-        k = self._stack(p, self.stiffness_names)
-        kc, alpha = self._stack(p, ["k_c", "alpha"]).T
+        n = self.n_stories
+        every = self._stack(p, (*self.mass_names, *self.damping_names, *self.stiffness_names,
+                                "k_c", "alpha"))  # one array, then its column groups
+        m, c, k = every[:, :n], every[:, n:2 * n], every[:, 2 * n:3 * n]
+        kc, alpha = every[:, 3 * n], every[:, 3 * n + 1]
         with np.errstate(divide="ignore", invalid="ignore"):
             minv = 1.0 / m
         force = -4.0 * kc * np.cos(np.deg2rad(alpha))  # tendon force per unit actuator stroke

@@ -74,6 +74,8 @@ def test_eigenvalue_derivatives_small_and_large_loop_paths_agree(monkeypatch):
     dA = [rng.standard_normal((3, 7, 7)) * (rng.random((1, 7, 1)) < 0.5) for _ in range(4)]
     lam, V = np.linalg.eig(A)
     small = sens.eigenvalue_derivatives(lam, V, dA)
+    # the derivatives as one (P, N, n, n) array: the same numbers
+    np.testing.assert_array_equal(sens.eigenvalue_derivatives(lam, V, np.stack(dA)), small)
     monkeypatch.setattr(sens, "_SMALL_LOOP", 0)
     rows = sens.eigenvalue_derivatives(lam, V, dA)
     np.testing.assert_allclose(small, rows, rtol=1e-12, atol=1e-12)
