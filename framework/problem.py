@@ -51,6 +51,11 @@ class ReliabilityProblem:
     name: str = ""
     counter: EvaluationCounter = field(default_factory=EvaluationCounter, compare=False,
                                        repr=False)
+    #: (the limit state's parameter names, the column of each random parameter among them,
+    #: its standard deviation or 0 where it is not read): the u-space map of independent
+    #: normal marginals, worked out at its first use
+    _u_columns: tuple[tuple[str, ...], np.ndarray, np.ndarray] | None = field(
+        default=None, init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.space, ParameterSpace):
@@ -72,7 +77,8 @@ class ReliabilityProblem:
         """The same problem with a fresh evaluation counter."""
         new = object.__new__(ReliabilityProblem)
         for k, v in (("space", self.space), ("limit_state", self.limit_state),
-                     ("name", self.name), ("counter", EvaluationCounter())):
+                     ("name", self.name), ("counter", EvaluationCounter()),
+                     ("_u_columns", self._u_columns)):
             object.__setattr__(new, k, v)
         return new
 
@@ -177,9 +183,16 @@ class ReliabilityProblem:
         if space._normal_parts is not None and space._cholesky is None:
             # independent normal marginals: d x_i / d u_i is the standard deviation
             read = self.limit_state.parameter_names
-            cols = [read.index(n) if n in read else -1 for n in space.random_names]
-            out = np.where(np.array(cols) >= 0, G[:, :, cols], 0.0)
-            return out * space._normal_parts[:, 1]
+            if self._u_columns is None or self._u_columns[0] != read:
+                cols = [read.index(n) if n in read else -1 for n in space.random_names]
+                object.__setattr__(self, "_u_columns", (
+                    read, np.array([max(c, 0) for c in cols]),
+                    np.where(np.array(cols) >= 0, space._normal_parts[:, 1], 0.0)))
+            _, cols_u, scale_u = self._u_columns
+            out = G[:, :, cols_u] * scale_u
+            if not scale_u.all():  # a random parameter it does not read: 0 (even if inf is read)
+                out[:, :, scale_u == 0] = 0.0
+            return out
         names = self.space.names
         Gx = np.zeros((*G.shape[:2], self.space.n_parameters))
         Gx[:, :, [names.index(n) for n in self.limit_state.parameter_names]] = G

@@ -201,6 +201,11 @@ class ShearBuilding(Structure):
         return C, D
 
     def physical(self, p: Batch) -> tuple[np.ndarray, list[str]]:
+        n = self.n_stories
+        every = self._stack(p, (*self.mass_names, *self.damping_names, *self.stiffness_names))
+        if (every[:, :n] > 0).all() and (every[:, n:2 * n] >= 0).all() and (
+                every[:, 2 * n:] > 0).all():  # the rule, in three checks (NaN fails them)
+            return np.ones(len(every), dtype=bool), []
         checks = [(self.mass_names, "mass <= 0"), (self.stiffness_names, "stiffness <= 0")]
         N = len(np.asarray(next(iter(p.values()))))
         ok = np.ones(N, dtype=bool)
