@@ -361,6 +361,15 @@ class ModeTracker:
         size), given the separations of the previous eigenvalues (:meth:`_separations`)."""
         n = len(new)
         D = np.abs(new[:, None] - pred[None, :])
+        nearest = D.argmin(axis=1)
+        if (D.argmin(axis=0)[nearest] == np.arange(n)).all():
+            # every new eigenvalue and its nearest prediction are each other's nearest (the
+            # rule): the greedy matching is that permutation, found without the loop
+            d_ij, s_j = D[np.arange(n), nearest], sep[nearest]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = np.where(s_j == np.inf, 0.0,
+                             np.where(s_j > 0, d_ij / s_j, np.where(d_ij > 0, np.inf, 0.0)))
+            return lab_prev[nearest], nearest, float(r.max())
         order = np.argsort(D, axis=None, kind="stable").tolist()
         dist, seps, lab0 = D.ravel().tolist(), sep.tolist(), lab_prev.tolist()
         labels, src = [0] * n, [0] * n

@@ -197,6 +197,24 @@ def test_mode_tracker_one_path_decides_as_the_batch():
         assert np.iscomplexobj(batch[1])
 
 
+def test_mode_tracker_one_path_matching_is_the_batch_greedy_matching():
+    # small moves (mutual nearest neighbours, the short cut) and large ones (the loop)
+    rng = np.random.default_rng(11)
+    for trial in range(300):
+        n = int(rng.integers(2, 9))
+        prev = rng.standard_normal(n) + 1j * rng.standard_normal(n)
+        lab = rng.integers(0, max(1, n - 2), n)
+        move = 0.05 if trial % 2 else 1.5
+        new = rng.permutation(prev + move * (rng.standard_normal(n)
+                                            + 1j * rng.standard_normal(n)))
+        pred = prev + 0.01 * rng.standard_normal(n)
+        labels, src, ratio = ModeTracker._match(prev[None], lab[None], new[None], pred[None])
+        one = ModeTracker._match_one(lab, ModeTracker._separations(prev, lab), new, pred)
+        np.testing.assert_array_equal(one[0], labels[0])
+        np.testing.assert_array_equal(one[1], src[0])
+        np.testing.assert_allclose(one[2], ratio[0], rtol=1e-12)
+
+
 def test_mode_tracker_predicts_a_nearly_double_pair_by_its_mean():
     # -10 +- sqrt(e(t)), e = 1e-6 + 4 t, beside an isolated -3: the pair's own derivatives at
     # t = 0 are +-1000 per unit t (1/(2 sqrt(e)) times 4) while it moves by 2; predicted by
