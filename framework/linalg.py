@@ -430,7 +430,7 @@ class ModeTracker:
         lam_prev, lab_prev = np.array(start[0], dtype=complex), np.array(start[1])
         N = len(lam_prev)
         vel = (np.zeros_like(lam_prev) if velocity is None  # d lambda / dt (predictor)
-               else self._near_mean(lam_prev, lab_prev, np.array(velocity, dtype=complex)))
+               else np.array(velocity, dtype=complex))
         if N == 1:  # one path (a design-point search): the same steps without batch indexing
             lam1, lab1, solves, forced1 = self._track_one(
                 matrices_at, lam_prev[0], lab_prev[0], vel[0],
@@ -439,6 +439,8 @@ class ModeTracker:
             out = np.full((1, self.n_clusters), -np.inf)
             np.maximum.at(out[0], lab1, lam1.real)
             return out, lam_prev, lab_prev, solves, np.array([forced1])
+        if velocity is not None:
+            vel = self._near_mean(lam_prev, lab_prev, vel)
         t_prev = np.zeros(N)
         step = np.ones(N)
         halvings = np.zeros(N, dtype=int)
@@ -512,7 +514,7 @@ class ModeTracker:
         solves and whether a step was forced."""
         t_prev, step, halvings, solves, forced = 0.0, 1.0, 0, 0, False
         unused = first is not None
-        sep = self._separations(lam_prev, lab_prev)
+        sep, vel = self._separations_and_mean(lam_prev, lab_prev, vel)
         ahead: dict[float, np.ndarray] = {}  # matrices assembled before their try
         prefetch = self.n <= _PREFETCH_STATES
         while t_prev < 1.0:
