@@ -288,6 +288,19 @@ class ModeTracker:
         other = lab_prev[:, :, None] != lab_prev[:, None, :]
         P = np.abs(prev[:, :, None] - prev[:, None, :])
         sep = np.where(other, P, np.inf).min(axis=2)  # (N, prev j)
+        # paths on which every new eigenvalue and its nearest prediction are each other's
+        # nearest (the rule): the greedy matching is that permutation (as in _match_one)
+        nearest = D.argmin(axis=2)  # (N, i)
+        mutual = (np.take_along_axis(D.argmin(axis=1), nearest, axis=1)
+                  == np.arange(n)[None, :]).all(axis=1)
+        if mutual.all():
+            d_ij = np.take_along_axis(D, nearest[:, :, None], axis=2)[:, :, 0]
+            s_j = np.take_along_axis(sep, nearest, axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = np.where(np.isfinite(s_j),
+                             np.where(s_j > 0, d_ij / s_j, np.where(d_ij > 0, np.inf, 0.0)),
+                             0.0)
+            return np.take_along_axis(lab_prev, nearest, axis=1), nearest, r.max(axis=1)
         labels = np.empty((N, n), dtype=int)
         src = np.empty((N, n), dtype=int)
         ratio = np.zeros(N)

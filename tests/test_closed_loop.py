@@ -215,6 +215,24 @@ def test_mode_tracker_one_path_matching_is_the_batch_greedy_matching():
         np.testing.assert_allclose(one[2], ratio[0], rtol=1e-12)
 
 
+def test_mode_tracker_batch_short_cut_is_its_greedy_matching():
+    # a batch of small moves takes the short cut; the same rows next to one large move go
+    # through the greedy loop: the same labels, sources and ratios
+    rng = np.random.default_rng(12)
+    n, m = 6, 40
+    prev = rng.standard_normal((m + 1, n)) + 1j * rng.standard_normal((m + 1, n))
+    lab = rng.integers(0, 4, (m + 1, n))
+    move = np.full((m + 1, 1), 0.03)
+    move[-1] = 3.0
+    new = prev + move * (rng.standard_normal((m + 1, n)) + 1j * rng.standard_normal((m + 1, n)))
+    new = np.take_along_axis(new, np.argsort(rng.random((m + 1, n)), axis=1), axis=1)
+    pred = prev + 0.01 * rng.standard_normal((m + 1, n))
+    short = ModeTracker._match(prev[:m], lab[:m], new[:m], pred[:m])
+    loop = ModeTracker._match(prev, lab, new, pred)
+    for a, b in zip(short, loop, strict=True):
+        np.testing.assert_array_equal(a, b[:m])
+
+
 def test_mode_tracker_predicts_a_nearly_double_pair_by_its_mean():
     # -10 +- sqrt(e(t)), e = 1e-6 + 4 t, beside an isolated -3: the pair's own derivatives at
     # t = 0 are +-1000 per unit t (1/(2 sqrt(e)) times 4) while it moves by 2; predicted by
