@@ -10,6 +10,7 @@ algorithm) for more.  The system direction is the analytic gradient of the union
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,25 +52,26 @@ def _bivariate_cdf(h: float, k: float, rho: float) -> float:
     multivariate normal CDF (randomised quasi-Monte Carlo in every dimension) costs some 100
     times more for two variables and is not reproducible.
     """
-    rho = float(np.clip(rho, -1.0, 1.0))
-    if np.isnan(h) or np.isnan(k) or np.isnan(rho):
+    h, k, rho = float(h), float(k), float(rho)
+    if math.isnan(h) or math.isnan(k) or math.isnan(rho):
         return float("nan")
-    if h == -np.inf or k == -np.inf:
+    rho = min(1.0, max(-1.0, rho))
+    if h == -math.inf or k == -math.inf:
         return 0.0
-    if h == np.inf or k == np.inf:  # the other one's marginal
+    if h == math.inf or k == math.inf:  # the other one's marginal
         return float(special.ndtr(min(h, k)))
     if rho == 1.0:  # Z2 = Z1
         return float(special.ndtr(min(h, k)))
     if rho == -1.0:  # Z2 = -Z1: -k <= Z1 <= h
         return float(max(0.0, special.ndtr(h) - special.ndtr(-k)))
     if h == 0.0 and k == 0.0:
-        return 0.25 + float(np.arcsin(rho)) / (2.0 * np.pi)
-    s = np.sqrt((1.0 - rho) * (1.0 + rho))
+        return 0.25 + math.asin(rho) / (2.0 * math.pi)
+    s = math.sqrt((1.0 - rho) * (1.0 + rho))
 
     def slope(x: float, y: float) -> float:  # (y - rho x) / (x s), +-inf at x = 0
         num = y - rho * x
         if x == 0.0:
-            return float(np.copysign(np.inf, num))
+            return math.copysign(math.inf, num)
         return num / (x * s)
 
     t_h, t_k = special.owens_t(h, slope(h, k)), special.owens_t(k, slope(k, h))
@@ -82,7 +84,7 @@ def _bivariate_cdf(h: float, k: float, rho: float) -> float:
     else:  # (with one of them 0 and the other negative, the quarters cancel exactly)
         delta = 0.5 if (h == 0.0 or k == 0.0) and h + k < 0 else 0.0
         value = 0.5 * (special.ndtr(h) + special.ndtr(k)) - t_h - t_k - delta
-    return float(np.clip(value, 0.0, min(special.ndtr(h), special.ndtr(k))))
+    return float(min(max(value, 0.0), special.ndtr(min(h, k))))
 
 
 def _orthant(upper: np.ndarray, cov: np.ndarray, scale: float) -> float:
@@ -114,9 +116,7 @@ def _orthant(upper: np.ndarray, cov: np.ndarray, scale: float) -> float:
 
 def _bivariate_tail(b1: float, b2: float, rho: float) -> float:
     """P(Z1 >= b1, Z2 >= b2) for standard normals of correlation rho."""
-    rho = float(np.clip(rho, -1.0, 1.0))
-    return _orthant(np.array([-b1, -b2]), np.array([[1, rho], [rho, 1]]),
-                    float(standard_normal.sf(max(b1, b2))))
+    return _bivariate_cdf(-b1, -b2, min(1.0, max(-1.0, float(rho))))
 
 
 def _union(b: np.ndarray, R: np.ndarray) -> float:
@@ -129,7 +129,7 @@ def _union(b: np.ndarray, R: np.ndarray) -> float:
         idx = [i, *range(i)]
         sign = np.ones(i + 1)
         sign[0] = -1.0  # -Z_i <= -beta_i  <=>  Z_i >= beta_i
-        cov = R[np.ix_(idx, idx)] * np.outer(sign, sign)
+        cov = R[idx][:, idx] * np.outer(sign, sign)
         upper = np.concatenate([[-b[i]], b[:i]])
         total += _orthant(upper, cov, p_i[i])
     return float(np.clip(total, p_i.max(), min(1.0, p_i.sum())))
@@ -174,7 +174,7 @@ def series_system(betas: Any, alphas: Any) -> SeriesSystem:
                 continue
             rest = [j for j in range(m) if j != i]
             r = R[rest, i]
-            cond = R[np.ix_(rest, rest)] - np.outer(r, r)
+            cond = R[rest][:, rest] - np.outer(r, r)
             dp[i] = -standard_normal.pdf(b[i]) * _orthant(b[rest] - r * b[i], cond,
                                                      float(standard_normal.pdf(b[i])))
         grad = -(dp[:, None] * a).sum(axis=0)  # d p_sys / d delta; failure grows along it
