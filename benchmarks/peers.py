@@ -314,9 +314,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     records = []
     t0 = time.perf_counter()
     for ls, c in cases:
+        # the repeats go round the tools (tool after tool, then again), so that a slow
+        # spell of the machine, which can last seconds on a shared virtual one, falls on
+        # every tool's runs alike instead of on all the runs of one of them
+        runs_of: dict[str, list[dict[str, Any]]] = {b: [] for b in backends}
+        for _ in range(max(1, args.repeat)):
+            for backend in backends:
+                opts = args.robustrel_options if backend in ("form", "sorm") else None
+                runs_of[backend].append(run_one(ls, c, backend, args.seed, opts))
         for backend in backends:
-            opts = args.robustrel_options if backend in ("form", "sorm") else None
-            runs = [run_one(ls, c, backend, args.seed, opts) for _ in range(max(1, args.repeat))]
+            runs = runs_of[backend]
             rec = min(runs, key=lambda r: r["wall_s"])
             same = {(r["beta"], r["n_evaluations"], r["status"]) for r in runs}
             if len(same) > 1:
