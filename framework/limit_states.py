@@ -343,7 +343,7 @@ class Stability(_LoopLimitState):
         keys = self._keys
         (A,), (dA,) = matrix_derivatives_x(self._matrices, keys, X, range(len(keys)),
                                            with_base=True, stacked=True)  # dA (P, N, n, n)
-        finite = np.flatnonzero(np.all(np.isfinite(A), axis=(1, 2)))
+        finite = np.flatnonzero(np.isfinite(A).all(axis=(1, 2)))
         if not finite.size:
             return A, finite, None, None
         if finite.size < len(A):
@@ -392,7 +392,7 @@ class Stability(_LoopLimitState):
         def block(xb: np.ndarray) -> np.ndarray:  # assembly and eigenvalues, block by block
             A = self.loop.assemble(dict(zip(keys, xb.T, strict=True))).A
             out = np.full(len(A), np.inf)
-            finite = np.all(np.isfinite(A), axis=(1, 2))
+            finite = np.isfinite(A).all(axis=(1, 2))
             if finite.any():
                 out[finite] = np.linalg.eigvals(A[finite]).real.max(axis=1)
             return out
@@ -461,7 +461,7 @@ class Stability(_LoopLimitState):
             X = _columns(p, keys)
         if final is None:
             final = self.loop.assemble(dict(zip(keys, X.T, strict=True))).A
-        finite = np.flatnonzero(np.all(np.isfinite(final), axis=(1, 2)))
+        finite = np.flatnonzero(np.isfinite(final).all(axis=(1, 2)))
         out = np.full((len(X), self._tracker.n_clusters), -np.inf)
         n = final.shape[1]
         lam_t = np.zeros((finite.size, n), dtype=complex)
@@ -611,7 +611,7 @@ class RMSResponse(_LoopLimitState):
                                                        with_base=True, stacked=True)
         var = np.full(N, np.inf)
         dvar = np.zeros((N, len(keys)))
-        finite = np.flatnonzero(np.all(np.isfinite(A), axis=(1, 2)))
+        finite = np.flatnonzero(np.isfinite(A).all(axis=(1, 2)))
         if finite.size:
             lam, V = np.linalg.eig(A if finite.size == N else A[finite])
             ok = lam.real.max(axis=1) < 0

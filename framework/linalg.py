@@ -160,7 +160,7 @@ def output_variance_batch(A: np.ndarray, E: np.ndarray, S: np.ndarray,
     N = A.shape[0]
     m = C.shape[1]
     out = np.full((N, m), np.inf)
-    finite = np.flatnonzero(np.all(np.isfinite(A), axis=(1, 2)))
+    finite = np.flatnonzero(np.isfinite(A).all(axis=(1, 2)))
     if not finite.size:
         return out
     Af = A[finite] if finite.size < N else A

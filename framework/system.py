@@ -20,7 +20,7 @@ from scipy import special, stats
 from . import standard_normal
 from .errors import AnalysisError
 
-__all__ = ["SeriesSystem", "series_system"]
+__all__ = ["SeriesSystem", "series_probability", "series_system"]
 
 
 @dataclass(frozen=True)
@@ -135,6 +135,26 @@ def _union(b: np.ndarray, R: np.ndarray) -> float:
     return float(np.clip(total, p_i.max(), min(1.0, p_i.sum())))
 
 
+def _sorted_components(betas: Any, alphas: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                          np.ndarray]:
+    """Indices sorted ascending, their unit directions, correlations and the sort order."""
+    b = np.atleast_1d(np.asarray(betas, dtype=float))
+    a = np.atleast_2d(np.asarray(alphas, dtype=float))
+    a = a / np.linalg.norm(a, axis=1, keepdims=True)
+    order = np.argsort(b)
+    b, a = b[order], a[order]
+    R = np.clip(a @ a.T, -1.0, 1.0)
+    np.fill_diagonal(R, 1.0)
+    return b, a, R, order
+
+
+def series_probability(betas: Any, alphas: Any) -> float:
+    """The probability of :func:`series_system` alone (no direction, no bounds): what a
+    report of several approximations of one system needs."""
+    b, _, R, _ = _sorted_components(betas, alphas)
+    return _union(b, R)
+
+
 def series_system(betas: Any, alphas: Any) -> SeriesSystem:
     """Probability that at least one linearised component fails.
 
@@ -152,14 +172,8 @@ def series_system(betas: Any, alphas: Any) -> SeriesSystem:
         (a shift ``delta`` of ``U`` changes each ``beta_i`` by ``-alpha_i . delta``).  Its
         squares are the system's importance factors; for one component it is ``alpha_1``.
     """
-    b = np.atleast_1d(np.asarray(betas, dtype=float))
-    a = np.atleast_2d(np.asarray(alphas, dtype=float))
-    a = a / np.linalg.norm(a, axis=1, keepdims=True)
-    order = np.argsort(b)
-    b, a = b[order], a[order]
+    b, a, R, order = _sorted_components(betas, alphas)
     m = len(b)
-    R = np.clip(a @ a.T, -1.0, 1.0)
-    np.fill_diagonal(R, 1.0)
     p_i = standard_normal.sf(b)
     # disjoint decomposition: P(U A_i) = sum_i P(A_i, not A_j for j < i)
     total = _union(b, R)

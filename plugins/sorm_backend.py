@@ -12,10 +12,10 @@ from robustrel import (
     DesignPoint,
     ReliabilityProblem,
     ReliabilityResult,
-    series_system,
     standard_normal,
 )
 from robustrel.errors import ModelError
+from robustrel.system import series_probability
 
 from .form_backend import FORMBackend
 from .sorm_formulas import FORMULAS, curvatures, sorm_probabilities
@@ -102,14 +102,14 @@ class SORMBackend(FORMBackend):
                                              "details": details}))
         approximations: dict[str, float | None] = {"form": None}
         alphas = [p.alpha for p in new_points]
-        approximations["form"] = series_system([p.beta for p in new_points], alphas).probability
+        approximations["form"] = series_probability([p.beta for p in new_points], alphas)
         for f in FORMULAS:
             vals = per_formula[f]
             if any(v is None for v in vals):
                 approximations[f] = None
             else:
-                approximations[f] = series_system([-standard_normal.ppf(v) for v in vals],
-                                                  alphas).probability
+                approximations[f] = series_probability([-standard_normal.ppf(v) for v in vals],
+                                                       alphas)
         new_points.sort(key=lambda p: -p.probability)  # most probable (by SORM) first
         betas_eq = [-standard_normal.ppf(p.probability) for p in new_points]
         return self._result(self.method, new_points, betas_eq, messages, diag,

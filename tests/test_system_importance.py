@@ -131,3 +131,17 @@ def test_standard_normal_functions_are_scipy_stats_norm_bit_for_bit():
         assert getattr(standard_normal, name)(1.5) == getattr(stats.norm, name)(1.5)
     p = np.concatenate([np.logspace(-300, 0, 3001), [0.0, 0.5, 1.0]])
     np.testing.assert_array_equal(standard_normal.ppf(p), stats.norm.ppf(p))
+
+
+def test_series_probability_is_the_series_systems_probability():
+    from robustrel.system import series_probability
+
+    rng = np.random.default_rng(0)
+    for m in (1, 2, 3):
+        for _ in range(10):
+            b, a = rng.uniform(1.0, 5.0, m), rng.standard_normal((m, 4))
+            full = series_system(b, a).probability
+            if m <= 2:  # exact formulas: the same number
+                assert series_probability(b, a) == full
+            else:  # SciPy's randomised multinormal integral: to its tolerance
+                assert abs(series_probability(b, a) - full) <= 1e-5 * full
