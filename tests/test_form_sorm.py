@@ -104,6 +104,34 @@ def test_quadrature_reference_is_converged_and_discriminating():
                                                                     rel=1e-12)
 
 
+def test_paraboloid_gauss_hermite_route_is_the_adaptive_quadrature(monkeypatch):
+    # where 64 and 128 Gauss-Hermite nodes agree their value is taken; elsewhere (a
+    # singularity of the integrand near the line) adaptive quadrature: both routes, the same
+    # probability to rounding
+    from robustrel.plugins import sorm_formulas as sf
+
+    rng = np.random.default_rng(7)
+    cases = []
+    while len(cases) < 60:
+        beta, k = float(rng.uniform(0.05, 9.0)), rng.normal(0.0, 0.3, int(rng.integers(1, 8)))
+        if np.all(1.0 + beta * k > 0):
+            cases.append((beta, k))
+    rule = sf._hermite_integral
+    routed: list[bool] = []
+
+    def spy(*args):
+        out = rule(*args)
+        routed.append(out is not None)
+        return out
+
+    monkeypatch.setattr(sf, "_hermite_integral", spy)
+    hermite = [sf._paraboloid(b, k)[0] for b, k in cases]
+    assert 0 < sum(routed) < len(routed)  # both routes taken
+    monkeypatch.setattr(sf, "_hermite_integral", lambda *a: None)
+    quad = [sf._paraboloid(b, k)[0] for b, k in cases]
+    np.testing.assert_allclose(hermite, quad, rtol=1e-12)
+
+
 @pytest.mark.parametrize(("beta0", "kappa"), CASES)
 def test_sorm_paraboloid_against_quadrature(beta0, kappa):
     exact = _exact_paraboloid(beta0, kappa)
