@@ -8,9 +8,7 @@ not converge, SciPy's SLSQP minimises ``|u|^2 / 2`` subject to ``g(u) = 0`` from
 
 from __future__ import annotations
 
-from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from scipy import optimize
@@ -18,8 +16,7 @@ from scipy import optimize
 from robustrel import ReliabilityProblem
 from robustrel.errors import ModelError
 
-__all__ = ["PilotPoint", "Search", "SearchOptions", "find_design_point", "find_design_points",
-           "pilot_search"]
+__all__ = ["PilotPoint", "Search", "SearchOptions", "find_design_point", "pilot_search"]
 
 
 @dataclass(frozen=True)
@@ -81,8 +78,7 @@ def _step_to_radius(u: np.ndarray, d: np.ndarray, radius: float) -> float:
 def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarray,
                       g0: float, grad0: np.ndarray, g_scale: float,
                       options: SearchOptions, *, max_iterations: int | None = None,
-                      fallback: bool = True,
-                      abandon_beyond: float | Callable[[], float] = np.inf,
+                      fallback: bool = True, abandon_beyond: float = np.inf,
                       avoid: list[np.ndarray] | None = None) -> Search:
     """Search the design point of one component starting at ``u0`` (value and gradient known).
 
@@ -114,107 +110,10 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
         of that index, is converging there and stops (marked ``abandoned``) instead of finding
         it again.
     """
-    return _run_searches(problem, options, [(component, _search_steps(
-        problem, component, u0, g0, grad0, g_scale, options, max_iterations=max_iterations,
-        fallback=fallback, abandon_beyond=abandon_beyond, avoid=avoid))])[0]
-
-
-def find_design_points(problem: ReliabilityProblem, starts: Sequence[dict[str, Any]],
-                       options: SearchOptions, **common: Any) -> list[Search]:
-    """Several :func:`find_design_point` searches side by side: at each round the points all
-    unfinished ones ask for are evaluated in one call (with an exact gradient, one batch of
-    closed loops, perturbed copies and mode-tracking paths), so the kernels' per-call cost is
-    paid once per round instead of once per search.  Each search takes the steps it would
-    take alone; only what the problem caches between calls (a stability limit state's
-    continuation starts) can differ.
-
-    Parameters
-    ----------
-    problem : ReliabilityProblem
-    starts : sequence of dict
-        Per search ``component``, ``u0``, ``g0``, ``grad0``, ``g_scale`` and any other
-        keyword of :func:`find_design_point` (overriding ``common``).
-    options : SearchOptions
-    **common
-        Keywords shared by every search (``max_iterations``, ``fallback``, ``abandon_beyond``
-        (a float, or a function read at every iteration), ``avoid``).
-
-    Returns
-    -------
-    list of Search
-        In the order of ``starts``.
-    """
-    runs = []
-    for spec in starts:
-        kw = {**common, **spec}
-        j = int(kw.pop("component"))
-        runs.append((j, _search_steps(problem, j, kw.pop("u0"), kw.pop("g0"), kw.pop("grad0"),
-                                      kw.pop("g_scale"), options, **kw)))
-    return _run_searches(problem, options, runs)
-
-
-#: What a search asks for: ``("value" | "gradient", u)``.
-_Request = tuple[str, np.ndarray]
-
-
-def _run_searches(problem: ReliabilityProblem, options: SearchOptions,
-                  runs: list[tuple[int, Generator[_Request, tuple[float, Any], Search]]]
-                  ) -> list[Search]:
-    """Drive the searches' generators, a round at a time: with an exact gradient one counted
-    call of every point asked for; otherwise one call of the values and a finite-difference
-    gradient per point that needs one."""
-    results: list[Search | None] = [None] * len(runs)
-    pending: dict[int, _Request] = {}
-
-    def advance(i: int, answer: tuple[float, Any] | None) -> None:
-        gen = runs[i][1]
-        try:
-            pending[i] = next(gen) if answer is None else gen.send(answer)
-        except StopIteration as done:
-            results[i] = done.value
-            pending.pop(i, None)
-
-    for i in range(len(runs)):
-        advance(i, None)
-    while pending:
-        order = list(pending)
-        answers: dict[int, tuple[float, Any]] = {}
-        if problem.has_exact_gradient:
-            g, J = problem.gradients_u(np.array([pending[i][1] for i in order]))
-            for r, i in enumerate(order):  # (a copy: BLAS sums an unaligned row in
-                answers[i] = (float(g[r, runs[i][0]]), J[r, runs[i][0]].copy())  # another order)
-        else:
-            values = [i for i in order if pending[i][0] == "value"]
-            if values:
-                G = problem.g_u(np.array([pending[i][1] for i in values]))
-                for r, i in enumerate(values):
-                    answers[i] = (float(G[r, runs[i][0]]), None)
-            for i in order:
-                if pending[i][0] == "gradient":
-                    gs, Js = problem.gradient_u(pending[i][1], step=options.gradient_step,
-                                                components=[runs[i][0]])
-                    answers[i] = (float(gs[0]), Js[0])
-        for i in order:
-            advance(i, answers[i])
-    assert all(r is not None for r in results)
-    return results  # type: ignore[return-value]
-
-
-def _search_steps(problem: ReliabilityProblem, component: int, u0: np.ndarray,
-                  g0: float, grad0: np.ndarray, g_scale: float,
-                  options: SearchOptions, *, max_iterations: int | None = None,
-                  fallback: bool = True,
-                  abandon_beyond: float | Callable[[], float] = np.inf,
-                  avoid: list[np.ndarray] | None = None
-                  ) -> Generator[_Request, tuple[float, Any], Search]:
-    """The steps of :func:`find_design_point` as a generator: it yields the points whose
-    value (``("value", u)``) or gradient (``("gradient", u)``) it needs and is sent back
-    ``(g, grad)`` (``grad`` None for a value without an exact gradient); it returns the
-    search.  ``abandon_beyond`` may be a function, read at every iteration."""
     budget = options.max_iterations if max_iterations is None else max_iterations
     step = options.gradient_step
 
-    def grad_at(u: np.ndarray) -> tuple[float, np.ndarray]:  # the fallback's, not yielded
+    def grad_at(u: np.ndarray) -> tuple[float, np.ndarray]:
         g, J = problem.gradient_u(u, step=step, components=[component])
         return float(g[0]), J[0]
 
@@ -224,7 +123,13 @@ def _search_steps(problem: ReliabilityProblem, component: int, u0: np.ndarray,
     # differentiated.
     exact = problem.has_exact_gradient
     trial_grad: np.ndarray | None = None
-    limit = abandon_beyond if callable(abandon_beyond) else (lambda: abandon_beyond)
+
+    def value(u: np.ndarray) -> float:
+        nonlocal trial_grad
+        if exact:
+            gv, trial_grad = grad_at(u)
+            return gv
+        return float(problem.g_u(u[None, :])[0, component])
 
     u, g, grad = np.array(u0, dtype=float), float(g0), np.array(grad0, dtype=float)
     c = 1.0
@@ -248,14 +153,13 @@ def _search_steps(problem: ReliabilityProblem, component: int, u0: np.ndarray,
             break
         d = ((grad @ u - g) / ng2) * grad - u
         reach = float(np.linalg.norm(u + d))
-        beyond = float(limit())
-        over = over + 1 if reach > beyond else 0
+        over = over + 1 if reach > abandon_beyond else 0
         # one overshooting tangent plane can be a wiggle (the step is then cut at the limit,
         # below); two in a row, or one at an iterate already beyond the limit, are not
-        if over >= 2 or (over and float(np.linalg.norm(u)) > beyond):
+        if over >= 2 or (over and float(np.linalg.norm(u)) > abandon_beyond):
             messages.append(f"abandoned: the tangent planes at two iterates up to |u| = "
                             f"{np.linalg.norm(u):.3g} put the design point at beta = "
-                            f"{reach:.3g} > {beyond:.3g}")
+                            f"{reach:.3g} > {abandon_beyond:.3g}")
             abandoned = True
             break
         c = max(c, 2.0 * np.linalg.norm(u) / np.sqrt(ng2) + 10.0)
@@ -263,11 +167,11 @@ def _search_steps(problem: ReliabilityProblem, component: int, u0: np.ndarray,
         slope = u @ d + c * np.sign(g) * (grad @ d)
         t = 1.0
         if over:  # the first trial no farther out than the limit
-            t = min(1.0, max(_step_to_radius(u, d, beyond), 1e-3))
+            t = min(1.0, max(_step_to_radius(u, d, abandon_beyond), 1e-3))
         accepted = False
         for _ in range(30):
             trial = u + t * d
-            gt, trial_grad = yield ("value", trial)
+            gt = value(trial)
             if np.isfinite(gt):
                 mt = 0.5 * trial @ trial + c * abs(gt)
                 if mt <= merit + 1e-4 * t * min(slope, 0.0):
@@ -283,8 +187,7 @@ def _search_steps(problem: ReliabilityProblem, component: int, u0: np.ndarray,
         near = [k for k in avoid or ()
                 if np.linalg.norm(u - k) <= 0.15 * max(1.0, float(np.linalg.norm(k)))]
         if near:
-            g, grad = ((gt, trial_grad) if exact and trial_grad is not None
-                       else (yield ("gradient", u)))
+            g, grad = (gt, trial_grad) if exact and trial_grad is not None else grad_at(u)
             gn = float(np.linalg.norm(grad))
             heading = abs(g - grad @ u) / gn if gn > 0 else np.inf  # tangent plane's index
             k_beta = float(np.linalg.norm(near[0]))
@@ -307,7 +210,7 @@ def _search_steps(problem: ReliabilityProblem, component: int, u0: np.ndarray,
         elif exact and trial_grad is not None:
             g, grad = gt, trial_grad
         else:
-            g, grad = yield ("gradient", u)
+            g, grad = grad_at(u)
     else:
         messages.append(f"HL-RF reached {budget} iterations")
 

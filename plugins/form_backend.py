@@ -28,13 +28,7 @@ from robustrel import (
 )
 from robustrel.errors import AnalysisError, ModelError
 
-from .design_point_search import (
-    Search,
-    SearchOptions,
-    find_design_point,
-    find_design_points,
-    pilot_search,
-)
+from .design_point_search import Search, SearchOptions, find_design_point, pilot_search
 from .sorm_formulas import principal_curvatures
 
 __all__ = ["FORMBackend"]
@@ -511,11 +505,9 @@ class FORMBackend(Backend):
         evaluated, in one batch, at 0.95 times its design-point radius (for the best component:
         the batch the directional check uses too) along every coordinate half-axis
         that does not point towards a design point already known (angle above 30 degrees), and
-        searches start from the ``n_probes`` lowest values, side by side
-        (:func:`~robustrel.plugins.design_point_search.find_design_points`).  A search that
-        comes near a design point known before the probes stops there (it would find it
-        again); a converged point within ``window`` that is new is kept (once, if two probes
-        reach it).
+        searches start from the ``n_probes`` lowest values.  A search that comes near a known
+        design point stops there (it would find it again); a converged point within ``window``
+        that is new is kept.
         """
         converged = [(j, s) for j, s in found if s.converged]
         if not converged or self.n_probes < 1:
@@ -536,16 +528,11 @@ class FORMBackend(Backend):
             # the lowest values near the design-point radius along the other half-axes
             chosen = fresh[np.argsort(batch.g[fresh, j])][: self.n_probes]
             scale = max(abs(g0[j]), 1e-300)
-            starts = [dict(zip(("u0", "g0", "grad0"),
-                               batch.start(problem, int(i), j, opts.gradient_step),
-                               strict=True)) for i in chosen]
-            # the probes side by side (each avoids the points known before any of them)
-            searches = find_design_points(
-                problem, [{"component": j, "g_scale": scale, **st} for st in starts], opts,
-                max_iterations=self.max_iterations, fallback=False, avoid=list(known),
-                abandon_beyond=best + self.window)
-            for st, s in zip(starts, searches, strict=True):
-                start = st["u0"]
+            for i in chosen:
+                start, g_start, J_start = batch.start(problem, int(i), j, opts.gradient_step)
+                s = find_design_point(problem, j, start, g_start, J_start, scale, opts,
+                                      max_iterations=self.max_iterations, fallback=False,
+                                      avoid=known, abandon_beyond=best + self.window)
                 b = float(np.linalg.norm(s.u))
                 new = s.converged and b <= best + self.window and not any(
                     _same_point(s.u, c) for c in known)
