@@ -236,7 +236,9 @@ class ModeTracker:
     ``A(t)``, ``t: 0 -> 1``, supplied by the caller: at each step every eigenvalue is matched to
     the nearest one of the previous step, and the step is accepted only when each moved less than
     ``max_move`` times its distance to the nearest eigenvalue of another cluster (so that the
-    matching between clusters is unambiguous); otherwise the step is halved.  Written here:
+    matching between clusters is unambiguous); otherwise the step is halved.  Moves are
+    measured from a prediction by the derivatives along the path, eigenvalues of a cluster that
+    nearly coincide taking their mean derivative (:meth:`_near_mean`).  Written here:
     neither NumPy nor SciPy tracks eigenvalues.
 
     Parameters
@@ -345,20 +347,17 @@ class ModeTracker:
         return sep, (w @ vel) / w.sum(axis=1)
 
     @staticmethod
-    def _near_mean(lam: np.ndarray, lab: np.ndarray, vel: np.ndarray,
-                   sep: np.ndarray | None = None) -> np.ndarray:
+    def _near_mean(lam: np.ndarray, lab: np.ndarray, vel: np.ndarray) -> np.ndarray:
         """The predictor velocities (..., n) with each eigenvalue's replaced by the mean over
         the eigenvalues of its cluster nearer to it than the cluster is to any other (itself
-        included; ``sep`` (..., n) are those distances to other clusters when the caller has
-        them).  Nearly coincident eigenvalues have individual derivatives of the order of the
+        included).  Nearly coincident eigenvalues have individual derivatives of the order of the
         inverse of their distance, valid only within about that distance, while their mean
         (a trace over the group) is as smooth as the matrix: a step predicted by the
         individual derivatives would be rejected down to the pair's own distance, one by the
         mean moves the group as a whole, and the matching within a cluster does not matter."""
         P = np.abs(lam[..., :, None] - lam[..., None, :])
         same = lab[..., :, None] == lab[..., None, :]
-        if sep is None:
-            sep = np.where(same, np.inf, P).min(axis=-1)
+        sep = np.where(same, np.inf, P).min(axis=-1)
         near = same & (P < np.minimum(sep[..., :, None], sep[..., None, :]))
         near |= np.eye(lam.shape[-1], dtype=bool)  # (itself even where a cluster touches)
         if np.count_nonzero(near) == near.size // near.shape[-1]:  # only the diagonals
