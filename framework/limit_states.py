@@ -15,7 +15,7 @@ import scipy.linalg
 
 from .closed_loop import ClosedLoop
 from .errors import ModelError
-from .linalg import ModeTracker, map_chunks, solve_lyapunov_batch
+from .linalg import ModeTracker, map_chunks, solve_lyapunov_batch, stack_columns
 from .response import check_spectral_density
 from .response import rms as response_rms
 from .sensitivities import (
@@ -39,13 +39,6 @@ _CACHE_ENTRIES = 2e5
 _FORCED_REACH = 4.0
 
 
-def _columns(p: Batch, keys: Sequence[str]) -> np.ndarray:
-    """The parameters ``keys`` of a batch as one (N, len(keys)) float array."""
-    cols = [np.asarray(p[k], dtype=float) for k in keys]
-    X = np.empty((max(c.size for c in cols), len(cols)))
-    for i, c in enumerate(cols):
-        X[:, i] = c  # (a scalar or a (1,) column broadcasts)
-    return X
 
 
 class _WarmStarts:
@@ -353,7 +346,7 @@ class Stability(_LoopLimitState):
 
     def _tracked_derivatives(self, p: Batch, lam_t: np.ndarray) -> np.ndarray:
         """``d lambda / d x`` (N, n, P) of the eigenvalues ``lam_t`` (N, n), in their order."""
-        X = _columns(p, self._keys)
+        X = stack_columns(p, self._keys)
         _, finite, lam, dlam = self._sensitivities(X)
         if finite.size != len(X):
             raise ModelError("eigenvalue sensitivities asked at points whose closed loop is not "
@@ -430,7 +423,7 @@ class Stability(_LoopLimitState):
         perturbed copies serves the continuation's end point and the derivatives, and one
         eigendecomposition its last step and the sensitivities."""
         keys = self._keys
-        X = _columns(p, keys)
+        X = stack_columns(p, keys)
         final, finite, lam, dlam = self._sensitivities(X)  # dlam (F, n, P)
         out, lam_t, lab_t, finite = self._track(p, X=X, final=final, first=lam)
         grad = np.zeros((*out.shape, len(keys)))
@@ -458,7 +451,7 @@ class Stability(_LoopLimitState):
             raise ModelError("call prepare(nominal) first (ReliabilityProblem does)")
         keys = self._keys
         if X is None:
-            X = _columns(p, keys)
+            X = stack_columns(p, keys)
         if final is None:
             final = self.loop.assemble(dict(zip(keys, X.T, strict=True))).A
         finite = np.flatnonzero(np.isfinite(final).all(axis=(1, 2)))
@@ -504,7 +497,7 @@ class Stability(_LoopLimitState):
         """``-Re lambda_k`` (N, n) of every eigenvalue in LAPACK's order, with exact
         derivatives (N, n, P), no mode tracking (``-inf`` and zero where the matrix is not
         finite)."""
-        A, finite, lam, dlam = self._sensitivities(_columns(p, self._keys))
+        A, finite, lam, dlam = self._sensitivities(stack_columns(p, self._keys))
         out = np.full(A.shape[:2], -np.inf)
         grad = np.zeros((*A.shape[:2], len(self._keys)))
         if finite.size:
@@ -604,7 +597,7 @@ class RMSResponse(_LoopLimitState):
         where the eigenvectors are ill-conditioned); zero derivative where the loop is
         unstable."""
         keys = list(self.parameter_names)
-        xs = _columns(p, keys)
+        xs = stack_columns(p, keys)
         N = len(xs)
         # one assembly of the points and their perturbed copies: values and derivatives
         (A, Q, c), (dA, dQ, dc) = matrix_derivatives_x(self._pieces, keys, xs, range(len(keys)),

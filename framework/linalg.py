@@ -8,14 +8,22 @@ solver as the per-sample fallback where the eigenvectors are ill-conditioned).
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import numpy as np
 import scipy.linalg
 
-__all__ = ["ModeTracker", "balanced_eigenvectors", "map_chunks", "output_variance_batch",
-           "solve_lyapunov_batch", "threads"]
+__all__ = [
+    "ModeTracker",
+    "balanced_eigenvectors",
+    "map_chunks",
+    "output_variance_batch",
+    "solve_lyapunov_batch",
+    "stack_columns",
+    "threads",
+]
 
 
 def threads() -> int:
@@ -128,6 +136,18 @@ _CHUNK = 1024
 _PREFETCH_STATES = 40
 #: Tries assembled ahead: halvings, and doublings.
 _PREFETCH_HALVINGS, _PREFETCH_DOUBLINGS = 6, 4
+
+
+def stack_columns(p: Mapping[str, Any], keys: Sequence[str]) -> np.ndarray:
+    """The values ``p[k]`` of ``keys`` ((N,) arrays, or scalars and (1,) arrays, which
+    broadcast) as the columns of one (N, len(keys)) float array: how a batch of parameter
+    vectors is held for stacked arithmetic (a column at a time: ``np.column_stack`` costs
+    several times more on the small batches of a search)."""
+    cols = [np.asarray(p[k], dtype=float) for k in keys]
+    out = np.empty((max(c.size for c in cols), len(cols)))
+    for i, c in enumerate(cols):
+        out[:, i] = c
+    return out
 
 
 def output_variance_batch(A: np.ndarray, E: np.ndarray, S: np.ndarray,
@@ -324,18 +344,10 @@ class ModeTracker:
         return labels, src, ratio
 
     @staticmethod
-    def _separations(prev: np.ndarray, lab_prev: np.ndarray) -> np.ndarray:
-        """Distance (n,) of each eigenvalue of one path to the nearest one of another
-        cluster."""
-        P = np.abs(prev[:, None] - prev[None, :])
-        P[lab_prev[:, None] == lab_prev[None, :]] = np.inf
-        return P.min(axis=1)
-
-    @staticmethod
     def _separations_and_mean(lam: np.ndarray, lab: np.ndarray, vel: np.ndarray
                               ) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`_separations` and :meth:`_near_mean` of one path from one table of
-        distances."""
+        """The distance (n,) of each eigenvalue of one path to the nearest one of another
+        cluster, and :meth:`_near_mean` of its velocities, from one table of distances."""
         P = np.abs(lam[:, None] - lam[None, :])
         same = lab[:, None] == lab[None, :]
         sep = np.where(same, np.inf, P).min(axis=1)
@@ -370,7 +382,7 @@ class ModeTracker:
                    pred: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """:meth:`_match` for one path (a design-point search), in plain Python over the
         sorted distances (the same greedy matching; NumPy's per-call cost dominates at this
-        size), given the separations of the previous eigenvalues (:meth:`_separations`)."""
+        size), given the separations of the previous eigenvalues (:meth:`_separations_and_mean`)."""
         n = len(new)
         D = np.abs(new[:, None] - pred[None, :])
         nearest = D.argmin(axis=1)

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from .linalg import balanced_eigenvectors, solve_lyapunov_batch
+from .linalg import balanced_eigenvectors, solve_lyapunov_batch, stack_columns
 
 __all__ = ["eigenvalue_derivatives", "matrix_derivatives", "matrix_derivatives_x",
            "modal_variance_gradient", "rms_variance_derivatives"]
@@ -47,13 +47,10 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
     the result is ``(build(p), derivatives)``: one assembly serves a value and its gradient.
     """
     keys = list(p)
-    cols = [np.asarray(p[k], dtype=float) for k in keys]
     if not names and not with_base:
         return []
-    X = np.empty((max(c.size for c in cols), len(keys)))
-    for i, c in enumerate(cols):
-        X[:, i] = c  # (a scalar or a (1,) column broadcasts)
-    return matrix_derivatives_x(build, keys, X, [keys.index(n) for n in names],
+    return matrix_derivatives_x(build, keys, stack_columns(p, keys),
+                                [keys.index(n) for n in names],
                                 rel_step=rel_step, with_base=with_base, stacked=stacked)
 
 

@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .errors import ModelError
+from .linalg import stack_columns
 
 __all__ = ["PlantBatch", "ShearBuilding", "Structure"]
 
@@ -130,17 +131,13 @@ class ShearBuilding(Structure):
 
     def _stack(self, p: Batch, names: Sequence[str]) -> np.ndarray:
         try:
-            cols = [np.asarray(p[n], dtype=float) for n in names]
+            return stack_columns(p, names)
         except KeyError:
             missing = [n for n in names if n not in p]
             raise ModelError(
                 f"{self!r} needs parameters {missing}; add them to the ParameterSpace "
                 "(deterministic(value) for fixed ones)"
             ) from None
-        out = np.empty((max(c.size for c in cols), len(cols)))
-        for i, c in enumerate(cols):
-            out[:, i] = c
-        return out
 
     def _story_matrix(self, vals: np.ndarray) -> np.ndarray:
         """Tridiagonal shear-frame matrix from story values (N, n)."""
