@@ -555,13 +555,27 @@ class RMSResponse(_LoopLimitState):
             raise ModelError(f"RMS threshold must be a finite number > 0, got {threshold!r}")
         self.output = output
         self.threshold = float(threshold)
-        self.spectral_density = spectral_density
+        self.spectral_density = spectral_density  # (validated at first use, see _pieces)
         self.name = f"rms_{output}"
         #: diagonal of the similarity that balances the nominal state matrix (set by prepare):
         #: the coordinates of the modal gradient
         self._scaling: np.ndarray | None = None
-        #: (disturbances, a copy of the spectral density, 2 pi S validated): see _pieces
-        self._excitation: tuple[int, Any, np.ndarray] | None = None
+        #: (disturbances, 2 pi S validated) of the spectral density set: see _pieces
+        self._excitation: tuple[int, np.ndarray] | None = None
+
+    @property
+    def spectral_density(self) -> Any:
+        """Two-sided spectral density S of the excitation (a read-only copy of what was set:
+        assign a new value to change it)."""
+        return self._spectral_density
+
+    @spectral_density.setter
+    def spectral_density(self, value: Any) -> None:
+        if isinstance(value, np.ndarray):
+            value = np.array(value, dtype=float)
+            value.setflags(write=False)
+        self._spectral_density = value
+        self._excitation = None  # the gradient's 2 pi S, worked out again at its next use
 
     @property
     def component_labels(self) -> tuple[str, ...]:
@@ -579,15 +593,11 @@ class RMSResponse(_LoopLimitState):
 
     def _pieces(self, q: Batch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         batch = self.loop.assemble(q)
-        n_dist, S = batch.E.shape[2], self.spectral_density
-        kept = self._excitation
-        if (kept is None or kept[0] != n_dist or type(S) is not type(kept[1])
-                or not (S == kept[1] if isinstance(S, (int, float))
-                        else np.array_equal(S, kept[1]))):  # validated once per value
-            kept = (n_dist, np.array(S, dtype=float) if isinstance(S, np.ndarray) else S,
-                    2.0 * np.pi * check_spectral_density(S, n_dist))
-            self._excitation = kept
-        Q = batch.E @ kept[2] @ np.swapaxes(batch.E, 1, 2)
+        n_dist = batch.E.shape[2]
+        if self._excitation is None or self._excitation[0] != n_dist:  # validated once
+            self._excitation = (n_dist, 2.0 * np.pi * check_spectral_density(
+                self._spectral_density, n_dist))
+        Q = batch.E @ self._excitation[1] @ np.swapaxes(batch.E, 1, 2)
         return batch.A, Q, batch.output_map([self.output])[:, 0, :]
 
     def _gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
