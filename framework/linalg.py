@@ -136,6 +136,11 @@ _CHUNK = 1024
 _PREFETCH_STATES = 40
 #: Tries assembled ahead: halvings, and doublings.
 _PREFETCH_HALVINGS, _PREFETCH_DOUBLINGS = 6, 4
+#: A batch of continuation paths goes on path by path (:meth:`ModeTracker._track_one`, the same
+#: steps) once this few are left: the batched loop's cost per step is that of its NumPy calls,
+#: whatever the number of paths, and the last paths of a batch are often one or two through a
+#: close approach, with many short steps.
+_ONE_BY_ONE_PATHS = 4
 
 
 def stack_columns(p: Mapping[str, Any], keys: Sequence[str]) -> np.ndarray:
@@ -471,10 +476,21 @@ class ModeTracker:
         active = np.arange(N)
         solves = 0
         forced = np.zeros(N, dtype=bool)
+        unused = np.ones(N, dtype=bool)  # (with first) counted as a solve when first used
         if first is not None:
             first = np.asarray(first, dtype=complex)
-            unused = np.ones(N, dtype=bool)  # counted as a solve when first used
         while active.size:
+            if active.size <= _ONE_BY_ONE_PATHS:  # the last few: path by path
+                for k in active.tolist():
+                    lam_k, lab_k, solves_k, forced_k = self._track_one(
+                        lambda idx, t, k=k: matrices_at(np.full(len(idx), k), t),
+                        lam_prev[k], lab_prev[k], vel[k], None if first is None else first[k],
+                        t_prev=float(t_prev[k]), step=float(step[k]),
+                        halvings=int(halvings[k]), unused=bool(unused[k]), averaged=True)
+                    lam_prev[k], lab_prev[k] = lam_k, lab_k
+                    solves += solves_k
+                    forced[k] |= forced_k
+                break
             t_try = np.minimum(1.0, t_prev[active] + step[active])
             if first is None:
                 lam = np.linalg.eigvals(matrices_at(active, t_try))
@@ -533,12 +549,18 @@ class ModeTracker:
 
     def _track_one(self, matrices_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
                    lam_prev: np.ndarray, lab_prev: np.ndarray, vel: np.ndarray,
-                   first: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, int, bool]:
+                   first: np.ndarray | None, *, t_prev: float = 0.0, step: float = 1.0,
+                   halvings: int = 0, unused: bool = True, averaged: bool = False
+                   ) -> tuple[np.ndarray, np.ndarray, int, bool]:
         """:meth:`track` for one path: the eigenvalues (n,) and labels at ``t = 1``, the
-        solves and whether a step was forced."""
-        t_prev, step, halvings, solves, forced = 0.0, 1.0, 0, 0, False
-        unused = first is not None
-        sep, vel = self._separations_and_mean(lam_prev, lab_prev, vel)
+        solves and whether a step was forced.  A path taken over from the batched loop passes
+        its state: ``t_prev``, ``step``, ``halvings``, whether ``first`` is still to be counted
+        (``unused``) and that its ``vel`` is averaged over near eigenvalues already."""
+        solves, forced = 0, False
+        unused = unused and first is not None
+        sep, vel_mean = self._separations_and_mean(lam_prev, lab_prev, vel)
+        if not averaged:
+            vel = vel_mean
         ahead: dict[float, np.ndarray] = {}  # matrices assembled before their try
         prefetch = self.n <= _PREFETCH_STATES
         while t_prev < 1.0:
