@@ -17,6 +17,7 @@ from robustrel import (
     ShearBuilding,
     Stability,
     StaticGain,
+    linalg,
     rms,
 )
 from robustrel.examples import spencer1994 as sp
@@ -169,20 +170,37 @@ def test_mode_tracker_flags_paths_through_a_collision():
     assert one[4].tolist() == [True]
 
 
-def test_mode_tracker_one_path_decides_as_the_batch():
+@pytest.mark.parametrize("one_by_one", [0, 1, 2])
+def test_mode_tracker_one_path_decides_as_the_batch(monkeypatch, one_by_one):
     # a complex pair forming from a real start (the start's dtype is real), and the
-    # touching path of the test above: one path at a time and all together agree
+    # touching path of the test above: one path at a time and all together agree, whether the
+    # batched loop takes every step (0) or hands its last paths over to the one-path loop
+    # part way (1, 2: the paths differ in length)
+    monkeypatch.setattr(linalg, "_ONE_BY_ONE_PATHS", one_by_one)
     tracker = ModeTracker(np.diag([-1.0, -3.0]))
 
     def rotating(idx, t):
         return np.stack([[[-1.0 - tt, 3.0 * tt], [-3.0 * tt, -3.0 + tt]] for tt in t])
 
-    for paths, vel in ((rotating, None),
-                       (_diagonal_paths(np.array([1.75, 0.5, 1.0])),
-                        np.column_stack([-4.0 * np.array([1.75, 0.5, 1.0]) - 0.5, np.zeros(3)]))):
+    for paths, vel, alike in ((rotating, None, True),
+                              (_diagonal_paths(np.array([1.75, 0.5, 1.0])),
+                               np.column_stack([-4.0 * np.array([1.75, 0.5, 1.0]) - 0.5,
+                                                np.zeros(3)]), False)):
         m = 3
         start = (np.array([[-1.0, -3.0]] * m), np.array([[0, 1]] * m))
+        handed = []
+        track_one = ModeTracker._track_one
+
+        def spy(self, *args, t_prev=0.0, handed=handed, track_one=track_one, **kwargs):
+            handed.append(t_prev)
+            return track_one(self, *args, t_prev=t_prev, **kwargs)
+
+        monkeypatch.setattr(ModeTracker, "_track_one", spy)
         batch = tracker.track(paths, start, vel)
+        monkeypatch.setattr(ModeTracker, "_track_one", track_one)
+        # the last paths handed over part way along (0 < t < 1), unless all end together
+        assert len(handed) == (0 if alike else one_by_one)
+        assert all(0.0 < t < 1.0 for t in handed)
         total = 0
         for i in range(m):
             def one(idx, t, i=i, paths=paths):
