@@ -23,6 +23,7 @@ from robustrel import (
 from robustrel.examples import spencer1994 as sp
 from robustrel.linalg import (
     ModeTracker,
+    eigenvalues_one,
     map_chunks,
     output_variance_batch,
     solve_lyapunov_batch,
@@ -143,6 +144,19 @@ def _diagonal_paths(depth: np.ndarray):
         return np.stack([np.diag([a, -3.0]) for a in d])
 
     return matrices_at
+
+
+def test_eigenvalues_one_is_numpy_eigvals_bit_for_bit():
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 7, 10, 31):
+        for _ in range(20):
+            A = rng.standard_normal((n, n)) * rng.uniform(1e-3, 1e3)
+            lam = eigenvalues_one(A)
+            assert lam.dtype == complex
+            np.testing.assert_array_equal(lam, np.linalg.eigvals(A).astype(complex))
+    np.testing.assert_array_equal(eigenvalues_one(np.diag([2.0, -1.0])), [2.0, -1.0])
+    with pytest.raises(np.linalg.LinAlgError):  # as np.linalg.eigvals
+        eigenvalues_one(np.array([[1.0, np.inf], [0.0, 1.0]]))
 
 
 def test_mode_tracker_flags_paths_through_a_collision():
