@@ -294,6 +294,7 @@ class Stability(_LoopLimitState):
             raise ModelError(f"cluster_tolerance must be in [0, 1), got {cluster_tolerance!r}")
         self.cluster_tolerance = float(cluster_tolerance)
         self._tracker: ModeTracker | None = None
+        self._A0: np.ndarray | None = None  # the state matrix at the mean (set by prepare)
         self._labels: tuple[str, ...] = ()
         self._nominal: dict[str, float] = {}
         self._keys: list[str] = list(loop.parameter_names)
@@ -305,7 +306,23 @@ class Stability(_LoopLimitState):
         A0 = self.loop.assemble(self._one(nominal)).A[0]
         if not np.all(np.isfinite(A0)):
             raise ModelError("the closed loop has non-finite entries at the mean parameters")
-        tracker = ModeTracker(A0, cluster_tolerance=self.cluster_tolerance)
+        self._A0 = A0
+        self._nominal = {k: float(nominal[k]) for k in self._keys}
+        self._x0 = np.array([self._nominal[k] for k in self._keys])
+        self._scale = np.where(self._x0 != 0, np.abs(self._x0), 1.0)
+        # the modes are set up at their first use (_modes), from this mean
+        self._tracker, self._labels, self._starts = None, (), None
+
+    def _modes(self) -> ModeTracker:
+        """The mode tracker, set up at its first use after :meth:`prepare`: the mode clusters
+        at the mean, their labels, the eigenvalue sensitivities there and the first warm
+        start.  An analysis that needs only the untracked functions (the pilot of an RMS
+        limit state's nested search) never pays for them."""
+        if self._tracker is not None:
+            return self._tracker
+        if self._A0 is None:
+            raise ModelError("call prepare(nominal) first (ReliabilityProblem does)")
+        tracker = ModeTracker(self._A0, cluster_tolerance=self.cluster_tolerance)
         lam = tracker.eigenvalues
         labels = []
         for k, group in enumerate(tracker.clusters, start=1):
@@ -315,14 +332,12 @@ class Stability(_LoopLimitState):
                 kind = f"{lj.real:.4g} ± {lj.imag:.4g}j" if lj.imag > 0 else f"{lj.real:.4g}"
                 parts.append(f"{kind} ({hz:.3g} Hz)")
             labels.append(f"mode {k}: lambda = " + ", ".join(parts))
-        self._tracker, self._labels = tracker, tuple(labels)
-        self._nominal = {k: float(nominal[k]) for k in self._keys}
-        self._x0 = np.array([self._nominal[k] for k in self._keys])
-        self._scale = np.where(self._x0 != 0, np.abs(self._x0), 1.0)
         # eigenvalue sensitivities at the mean: the predictor of paths that start there
         self._dlam0 = self._tracked_derivatives(self._one(self._nominal), lam[None, :])[0]
         self._starts = _WarmStarts(self._x0, self._scale, lam, tracker.start_states(1)[1][0],
                                    self._dlam0)
+        self._tracker, self._labels = tracker, tuple(labels)
+        return tracker
 
     def _matrices(self, q: Batch) -> tuple[np.ndarray]:
         """The closed-loop state matrices of a batch (what the stability sensitivities need)."""
@@ -364,17 +379,16 @@ class Stability(_LoopLimitState):
 
     @property
     def component_labels(self) -> tuple[str, ...]:
-        if self._tracker is None:
+        if self._A0 is None:
             raise ModelError("Stability components are known once the problem is built "
                              "(ReliabilityProblem calls prepare with the mean values)")
+        self._modes()
         return self._labels
 
     @property
     def nominal_eigenvalues(self) -> np.ndarray:
         """Closed-loop eigenvalues at the mean parameters."""
-        if self._tracker is None:
-            raise ModelError("call prepare(nominal) first (ReliabilityProblem does)")
-        return self._tracker.eigenvalues
+        return self._modes().eigenvalues
 
     def max_real_part(self, p: Batch) -> np.ndarray:
         """``max_j Re lambda_j`` (N,) without tracking (inf where the matrix is not finite)."""
@@ -447,15 +461,14 @@ class Stability(_LoopLimitState):
         """Component values, tracked eigenvalues and cluster labels of the finite samples, and
         the indices of those samples.  ``X`` (N, P), the assembled matrices ``final`` and the
         eigenvalues ``first`` of its finite ones are passed when the caller has them."""
-        if self._tracker is None:
-            raise ModelError("call prepare(nominal) first (ReliabilityProblem does)")
+        tracker = self._modes()
         keys = self._keys
         if X is None:
             X = stack_columns(p, keys)
         if final is None:
             final = self.loop.assemble(dict(zip(keys, X.T, strict=True))).A
         finite = np.flatnonzero(np.isfinite(final).all(axis=(1, 2)))
-        out = np.full((len(X), self._tracker.n_clusters), -np.inf)
+        out = np.full((len(X), tracker.n_clusters), -np.inf)
         n = final.shape[1]
         lam_t = np.zeros((finite.size, n), dtype=complex)
         lab_t = np.zeros((finite.size, n), dtype=int)
@@ -474,7 +487,7 @@ class Stability(_LoopLimitState):
                     A[part] = self.loop.assemble(dict(zip(keys, xt.T, strict=True))).A
                 return A
 
-            re, lam_t, lab_t, solves, forced = self._tracker.track(matrices_at, state,
+            re, lam_t, lab_t, solves, forced = tracker.track(matrices_at, state,
                                                                    velocity, first=first)
             out[finite] = -re
             self.extra_evaluations += solves - finite.size

@@ -20,6 +20,7 @@ from robustrel import (
     linalg,
     rms,
 )
+from robustrel.errors import ModelError
 from robustrel.examples import spencer1994 as sp
 from robustrel.linalg import (
     ModeTracker,
@@ -132,6 +133,30 @@ def test_stability_components_agree_with_system_value(means):
         hand = np.linalg.eigvals(_hand_lqr_loop(p)[0])
         assert gsys[i] == pytest.approx(-hand.real.max(), rel=1e-8)
     assert gsys[2] < 0 < gsys[0]  # tau at +3.5 std destabilises the LQR loop
+
+
+def test_stability_sets_its_modes_up_at_their_first_use(monkeypatch):
+    ls = Stability(sp.sdof_loop("kalman"))
+    with pytest.raises(ModelError, match="once the problem is built"):
+        _ = ls.component_labels
+    set_ups = []
+    modes = Stability._modes
+
+    def spy(self):
+        set_ups.append(self._tracker is None)
+        return modes(self)
+
+    monkeypatch.setattr(Stability, "_modes", spy)
+    prob = ReliabilityProblem(sp.sdof_space(), ls)
+    u = np.array([0.3, -1.0, 0.5, 1.2])
+    g, J = prob.untracked_gradient_u(u)  # the untracked functions need no modes
+    assert set_ups == [] and np.all(np.isfinite(J))
+    assert prob.n_components == 5 and set_ups == [True]  # set up once, when asked
+    G = prob.g_u(u[None, :])
+    assert set_ups[1:] and not any(set_ups[1:])
+    assert G.min() == pytest.approx(g.min(), rel=1e-12)
+    ls.prepare(dict(zip(prob.space.names, prob.space.means, strict=True)))  # again: afresh
+    assert ls._tracker is None and ls._cache is None
 
 
 def _diagonal_paths(depth: np.ndarray):
