@@ -354,10 +354,9 @@ class Stability(_LoopLimitState):
         finite = np.flatnonzero(np.isfinite(A).all(axis=(1, 2)))
         if not finite.size:
             return A, finite, None, None
-        if finite.size < len(A):
-            A, dA = A[finite], dA[:, finite]
-        lam, V = np.linalg.eig(A)
-        return A, finite, lam, eigenvalue_derivatives(lam, V, dA)
+        Af, dAf = (A, dA) if finite.size == len(A) else (A[finite], dA[:, finite])
+        lam, V = np.linalg.eig(Af)
+        return A, finite, lam, eigenvalue_derivatives(lam, V, dAf)
 
     def _tracked_derivatives(self, p: Batch, lam_t: np.ndarray) -> np.ndarray:
         """``d lambda / d x`` (N, n, P) of the eigenvalues ``lam_t`` (N, n), in their order."""
@@ -439,7 +438,7 @@ class Stability(_LoopLimitState):
         keys = self._keys
         X = stack_columns(p, keys)
         final, finite, lam, dlam = self._sensitivities(X)  # dlam (F, n, P)
-        out, lam_t, lab_t, finite = self._track(p, X=X, final=final, first=lam)
+        out, lam_t, lab_t, finite = self._track(p, X=X, final=final, finite=finite, first=lam)
         grad = np.zeros((*out.shape, len(keys)))
         if finite.size:
             # the continuation ends on the eigenvalues handed to it (lam), in their order
@@ -456,18 +455,20 @@ class Stability(_LoopLimitState):
         return out, grad
 
     def _track(self, p: Batch, *, X: np.ndarray | None = None, final: np.ndarray | None = None,
-               first: np.ndarray | None = None
+               finite: np.ndarray | None = None, first: np.ndarray | None = None
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Component values, tracked eigenvalues and cluster labels of the finite samples, and
-        the indices of those samples.  ``X`` (N, P), the assembled matrices ``final`` and the
-        eigenvalues ``first`` of its finite ones are passed when the caller has them."""
+        the indices of those samples.  ``X`` (N, P), the assembled matrices ``final`` (N, n, n),
+        the indices ``finite`` of its finite ones and their eigenvalues ``first`` are passed
+        when the caller has them."""
         tracker = self._modes()
         keys = self._keys
         if X is None:
             X = stack_columns(p, keys)
         if final is None:
             final = self.loop.assemble(dict(zip(keys, X.T, strict=True))).A
-        finite = np.flatnonzero(np.isfinite(final).all(axis=(1, 2)))
+        if finite is None:
+            finite = np.flatnonzero(np.isfinite(final).all(axis=(1, 2)))
         out = np.full((len(X), tracker.n_clusters), -np.inf)
         n = final.shape[1]
         lam_t = np.zeros((finite.size, n), dtype=complex)

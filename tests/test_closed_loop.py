@@ -159,6 +159,33 @@ def test_stability_sets_its_modes_up_at_their_first_use(monkeypatch):
     assert ls._tracker is None and ls._cache is None
 
 
+@pytest.mark.filterwarnings("ignore:invalid value:RuntimeWarning")  # the tau = 0 assembly
+@pytest.mark.parametrize("limit_state", ["stability", "rms_displacement"])
+def test_gradient_of_a_batch_with_a_non_finite_loop_in_the_middle(limit_state):
+    # tau = 0 gives a closed loop with non-finite entries: that row fails (stability: -inf;
+    # RMS: unstable) with a zero gradient, and the rows after it keep their own answers
+    prob = sp.sdof_problem("lqr", limit_state)
+    ls, names = prob.limit_state, prob.space.names
+    mean = dict(zip(names, prob.space.means, strict=True))
+    rows = [mean, {**mean, "tau": 0.0}, {**mean, "k": 1.3 * mean["k"]}]
+
+    def batch(rs):
+        return {k: np.array([r[k] for r in rs]) for k in names}
+
+    g, G = ls.gradient(batch(rows))
+    for i in (0, 2):
+        gi, Gi = ls.gradient(batch([rows[i]]))
+        np.testing.assert_allclose(g[i], gi[0], rtol=1e-12)
+        np.testing.assert_allclose(G[i], Gi[0], rtol=1e-9, atol=1e-12)
+    assert np.all(g[1] <= 0) and not G[1].any()
+    if limit_state == "stability":
+        u, U = ls.untracked_gradient(batch(rows))
+        assert np.all(u[1] == -np.inf) and not U[1].any()
+        for i in (0, 2):
+            ui, _ = ls.untracked_gradient(batch([rows[i]]))
+            np.testing.assert_allclose(u[i], ui[0], rtol=1e-12)
+
+
 def _diagonal_paths(depth: np.ndarray):
     """``matrices_at`` of paths ``diag(-1 - 4 depth t (1 - t) - t / 2, -3)``: the first
     eigenvalue dips towards the second, to ``-1.25 - depth`` at ``t = 1/2``, and comes back
