@@ -643,6 +643,11 @@ class RMSResponse(_LoopLimitState):
                     self._scaling = scipy.linalg.matrix_balance(
                         A[s].mean(axis=0), permute=False, separate=True)[1][0]
                 v, dv, good = modal_variance_gradient(lam, V, *pieces, scaling=self._scaling)
+                if s.size == N and good.all() and (v > 0).all():
+                    # the rule (every point stable, by the modal route, with a positive
+                    # variance): the formulas below without their bookkeeping
+                    return (np.log(self.threshold / np.sqrt(v))[:, None],
+                            (-dv / (2.0 * v[:, None]))[:, None, :])
                 if good.all():
                     var[s], dvar[s] = v, dv
                 else:
