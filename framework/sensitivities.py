@@ -13,6 +13,7 @@ these for stacked matrices, so they are written here.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -54,6 +55,32 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
                                 rel_step=rel_step, with_base=with_base, stacked=stacked)
 
 
+def _stepped_copies(X: np.ndarray, where: Sequence[int], steps: np.ndarray,
+                    b: int) -> np.ndarray:
+    """The copies (2 P + b, N, K) of ``X`` (the base first if ``b``) with column ``where[k]``
+    stepped by ``+steps[:, k]`` and ``-steps[:, k]`` in copies ``b + 2 k`` and ``b + 2 k + 1``."""
+    P = len(where)
+    Xb = np.empty((2 * P + b, *X.shape))
+    Xb[...] = X
+    if P:
+        kk = b + 2 * np.arange(P)
+        with np.errstate(invalid="ignore"):  # inf - inf in a non-finite sample: never read
+            Xb[kk, :, where] += steps.T  # (P, N): parameter k's column in its + copies
+            Xb[kk + 1, :, where] -= steps.T
+    return Xb
+
+
+@functools.cache
+def _step_signs(P: int, b: int) -> np.ndarray:
+    """(2 P + b, P): +1 and -1 where :func:`_stepped_copies` steps a column, 0 elsewhere (read
+    only: shared between calls)."""
+    E = np.zeros((2 * P + b, P))
+    E[b + 2 * np.arange(P), np.arange(P)] = 1.0
+    E[b + 2 * np.arange(P) + 1, np.arange(P)] = -1.0
+    E.setflags(write=False)
+    return E
+
+
 def matrix_derivatives_x(build: Callable[[Batch], tuple[np.ndarray, ...]],
                          keys: Sequence[str], X: np.ndarray, where: Sequence[int], *,
                          rel_step: float = 1e-6, with_base: bool = False,
@@ -63,15 +90,17 @@ def matrix_derivatives_x(build: Callable[[Batch], tuple[np.ndarray, ...]],
     as one array calls, without a mapping built and taken apart again."""
     N, K = X.shape
     P = len(where)
-    steps = rel_step * np.maximum(np.abs(X[:, where]), 1e-3)  # (N, P)
     # copies ordered (base if asked,) (parameter k, sign +/-, sample): (2 P + b) N samples
     b = 1 if with_base else 0
-    Xb = np.empty((2 * P + b, N, K))
-    Xb[...] = X
-    if P:
-        kk = b + 2 * np.arange(P)
-        Xb[kk, :, where] += steps.T  # (P, N): parameter k's column in its + copies
-        Xb[kk + 1, :, where] -= steps.T
+    if P == K and tuple(where) == tuple(range(K)):  # every column (the rule)
+        steps = rel_step * np.maximum(np.abs(X), 1e-3)  # (N, P)
+        if np.isfinite(steps).all():  # X + (+1, -1 or 0) * step: one product and one sum
+            Xb = X[None] + _step_signs(P, b)[:, None, :] * steps[None]
+        else:  # a non-finite step must not touch the other columns (0 * inf)
+            Xb = _stepped_copies(X, range(K), steps, b)
+    else:
+        steps = rel_step * np.maximum(np.abs(X[:, where]), 1e-3)  # (N, P)
+        Xb = _stepped_copies(X, where, steps, b)
     Xb = Xb.reshape(-1, K)
     total = (2 * P + b) * N
     if total <= _BLOCK:  # one call

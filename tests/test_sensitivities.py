@@ -66,6 +66,31 @@ def test_matrix_derivatives_with_the_base_batch():
         np.testing.assert_allclose(a[0], b[0], rtol=0, atol=0)
 
 
+def test_stepped_copies_of_every_column_are_those_of_each_column():
+    # the product-and-sum copies of the rule (every column stepped) are the column-by-column
+    # ones bit for bit, and a non-finite value steps only its own column
+    from robustrel.sensitivities import _step_signs, _stepped_copies, matrix_derivatives_x
+
+    X = np.random.default_rng(5).standard_normal((3, 4)) * [1.0, 1e-5, 30.0, 2.0]
+    steps = 1e-6 * np.maximum(np.abs(X), 1e-3)
+    for b in (0, 1):
+        np.testing.assert_array_equal(X[None] + _step_signs(4, b)[:, None, :] * steps[None],
+                                      _stepped_copies(X, range(4), steps, b))
+    keys = ["a", "b", "c", "d"]
+
+    def build(q):
+        return (np.stack([q[k] for k in keys], axis=1) ** 2,)
+
+    Y = np.where(np.arange(4) == 2, np.inf, X)  # column c is infinite
+    (base,), (d,) = matrix_derivatives_x(build, keys, Y, range(4), with_base=True,
+                                         stacked=True)  # d: (parameter, sample, column)
+    np.testing.assert_array_equal(base, Y ** 2)
+    for k in (0, 1, 3):
+        np.testing.assert_allclose(d[k][:, k], 2 * Y[:, k], rtol=1e-6)
+        assert not np.delete(d[k], [k, 2], axis=1).any()  # the others untouched
+    assert np.isnan(d[2][:, 2]).all()  # (inf - inf): never read, a non-finite sample
+
+
 def test_eigenvalue_derivatives_small_and_large_loop_paths_agree(monkeypatch):
     import robustrel.sensitivities as sens
 
