@@ -88,25 +88,41 @@ class ClosedLoop:
         if delay is not None and structure.n_inputs != 1:
             raise ModelError("a loop Delay is modelled for one actuator; give delay=None or one "
                              "actuator")
-        self.structure = structure
-        self.controller = controller
-        self.delay = delay
+        self._structure, self._controller, self._delay = structure, controller, delay
         self._real = real
+        # fixed with the parts (read on every evaluation)
+        extra = (delay.parameter,) if delay is not None else ()
+        self._parameter_names = (*structure.parameter_names, *extra)
+        self._n_states = (structure.n_states + (delay.n_states if delay is not None else 0)
+                          + real.A.shape[0])
 
     def __repr__(self) -> str:
         return f"ClosedLoop({self.structure!r}, {self.controller!r}, {self.delay!r})"
 
     @property
+    def structure(self) -> Structure:
+        """The structure (fixed: build another ClosedLoop for another one)."""
+        return self._structure
+
+    @property
+    def controller(self) -> Controller:
+        """The controller, realised once when the loop is built (fixed)."""
+        return self._controller
+
+    @property
+    def delay(self) -> Delay | None:
+        """The Pade model of the loop delay, or None (fixed)."""
+        return self._delay
+
+    @property
     def parameter_names(self) -> tuple[str, ...]:
         """Every parameter the loop reads."""
-        extra = (self.delay.parameter,) if self.delay is not None else ()
-        return (*self.structure.parameter_names, *extra)
+        return self._parameter_names
 
     @property
     def n_states(self) -> int:
         """Closed-loop state dimension."""
-        p = self.delay.n_states if self.delay is not None else 0
-        return self.structure.n_states + p + self._real.A.shape[0]
+        return self._n_states
 
     @property
     def output_names(self) -> tuple[str, ...]:

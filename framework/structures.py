@@ -113,13 +113,15 @@ class ShearBuilding(Structure):
         self._outputs = tuple(f"{kind}{i + 1}" for kind in "xva" for i in range(n))
         if n == 1:
             self._outputs += ("x", "v", "a")
+        self._story_names = (*self.mass_names, *self.damping_names, *self.stiffness_names)
+        self._parameter_names = (*self._story_names, "k_c", "alpha")
 
     def __repr__(self) -> str:
         return f"ShearBuilding(n_stories={self.n_stories}, actuator_floor={self.actuator_floor})"
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
-        return (*self.mass_names, *self.damping_names, *self.stiffness_names, "k_c", "alpha")
+        return self._parameter_names
 
     @property
     def n_states(self) -> int:
@@ -154,8 +156,7 @@ class ShearBuilding(Structure):
 
     def _parts(self, p: Batch) -> tuple[np.ndarray, ...]:
         n = self.n_stories
-        every = self._stack(p, (*self.mass_names, *self.damping_names, *self.stiffness_names,
-                                "k_c", "alpha"))  # one array, then its column groups
+        every = self._stack(p, self._parameter_names)  # one array, then its column groups
         m, c, k = every[:, :n], every[:, n:2 * n], every[:, 2 * n:3 * n]
         kc, alpha = every[:, 3 * n], every[:, 3 * n + 1]
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -199,7 +200,7 @@ class ShearBuilding(Structure):
 
     def physical(self, p: Batch) -> tuple[np.ndarray, list[str]]:
         n = self.n_stories
-        every = self._stack(p, (*self.mass_names, *self.damping_names, *self.stiffness_names))
+        every = self._stack(p, self._story_names)
         if (every[:, :n] > 0).all() and (every[:, n:2 * n] >= 0).all() and (
                 every[:, 2 * n:] > 0).all():  # the rule, in three checks (NaN fails them)
             return np.ones(len(every), dtype=bool), []
