@@ -53,6 +53,8 @@ class ClosedLoopBatch:
             full = np.zeros((Co.shape[0], len(plant_names), self.A.shape[1]))
             full[:, :, :n] = Co
             full = full + Do @ self.U
+            if len(plant_names) == len(names):  # responses of the structure only: in order
+                return full
             plant_rows = dict(zip(plant_names, np.swapaxes(full, 0, 1), strict=True))
         for nm in names:
             if nm == "u":

@@ -471,35 +471,34 @@ class Stability(_LoopLimitState):
             finite = np.flatnonzero(np.isfinite(final).all(axis=(1, 2)))
         out = np.full((len(X), tracker.n_clusters), -np.inf)
         n = final.shape[1]
-        lam_t = np.zeros((finite.size, n), dtype=complex)
-        lab_t = np.zeros((finite.size, n), dtype=int)
-        if finite.size:
-            Xf = X[finite]
-            starts, state, velocity, uncertain = self._anchors(Xf)
+        if not finite.size:
+            return out, np.zeros((0, n), dtype=complex), np.zeros((0, n), dtype=int), finite
+        Xf = X if finite.size == len(X) else X[finite]
+        starts, state, velocity, uncertain = self._anchors(Xf)
 
-            def matrices_at(idx: np.ndarray, t: np.ndarray) -> np.ndarray:
-                A = np.empty((len(idx), *final.shape[1:]))
-                full = t >= 1.0
-                A[full] = final[finite[idx[full]]]
-                part = ~full
-                if part.any():
-                    s0, x1 = starts[idx[part]], Xf[idx[part]]
-                    xt = s0 + t[part, None] * (x1 - s0)
-                    A[part] = self.loop.assemble(dict(zip(keys, xt.T, strict=True))).A
-                return A
+        def matrices_at(idx: np.ndarray, t: np.ndarray) -> np.ndarray:
+            A = np.empty((len(idx), *final.shape[1:]))
+            full = t >= 1.0
+            A[full] = final[finite[idx[full]]]
+            part = ~full
+            if part.any():
+                s0, x1 = starts[idx[part]], Xf[idx[part]]
+                xt = s0 + t[part, None] * (x1 - s0)
+                A[part] = self.loop.assemble(dict(zip(keys, xt.T, strict=True))).A
+            return A
 
-            re, lam_t, lab_t, solves, forced = tracker.track(matrices_at, state,
-                                                                   velocity, first=first)
-            out[finite] = -re
-            self.extra_evaluations += solves - finite.size
-            # the latest points are kept as starts of later paths, with whether their labels
-            # are uncertain, and without sensitivities (a cached point then predicts no
-            # motion) until gradient() adds them; at most _CACHE_ENTRIES sensitivities (a
-            # 100-story loop keeps three points)
-            size = max(1, min(self.cache_size, int(_CACHE_ENTRIES // (n * len(keys)))))
-            self._fresh = np.arange(finite.size)[-size:]
-            assert self._starts is not None
-            self._starts.add(Xf, lam_t, lab_t, forced | uncertain, size)
+        re, lam_t, lab_t, solves, forced = tracker.track(matrices_at, state, velocity,
+                                                         first=first)
+        out[finite] = -re
+        self.extra_evaluations += solves - finite.size
+        # the latest points are kept as starts of later paths, with whether their labels
+        # are uncertain, and without sensitivities (a cached point then predicts no
+        # motion) until gradient() adds them; at most _CACHE_ENTRIES sensitivities (a
+        # 100-story loop keeps three points)
+        size = max(1, min(self.cache_size, int(_CACHE_ENTRIES // (n * len(keys)))))
+        self._fresh = np.arange(finite.size)[-size:]
+        assert self._starts is not None
+        self._starts.add(Xf, lam_t, lab_t, forced | uncertain, size)
         return out, lam_t, lab_t, finite
 
     def evaluate_system(self, p: Batch) -> np.ndarray:
