@@ -4,9 +4,11 @@ Every analysis goes through a :class:`robustrel.ReliabilityProblem` built afresh
 (``robustrel.examples.spencer1994.sdof_problem``), so both tools are charged by the same
 counter for every limit-state point they ask for, and no run inherits another's warm start.
 ``robustrel.analyze(problem, name, seed=0)`` is timed around the call; each analysis is run
-``--repeat`` times (3), each time on a fresh problem, and the shortest wall time is kept (as
-``timeit`` does: on this noisy machine a single run can take three times as long), after
-checking that every repeat gave the same answer and count.  ``--malloc-top-pad MB`` asks glibc
+``--repeat`` times (7), each time on a fresh problem, and the shortest wall time is kept (as
+``timeit`` does: on this noisy machine a single run can take three times as long, and slow
+spells last seconds; with three repeats the summed wall-time ratio of the same code ranged
+0.43-0.54 within one hour, with seven 0.45-0.46), after checking that every repeat gave the
+same answer and count.  ``--malloc-top-pad MB`` asks glibc
 (``mallopt(M_TOP_PAD)``) to keep that much free memory at the top of the heap, for both tools
 alike: robustrel's many small NumPy temporaries otherwise make the heap shrink and grow again,
 and the page faults make its wall times vary by up to 3x from run to run (OpenTURNS' hardly
@@ -290,8 +292,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="skip importance sampling on the p ~ 1e-11 three-story case")
     parser.add_argument("--malloc-top-pad", type=float, default=0.0, metavar="MB",
                         help="glibc M_TOP_PAD for this process, both tools alike (off)")
-    parser.add_argument("--repeat", type=int, default=3,
-                        help="runs of each analysis, shortest wall time kept (3)")
+    parser.add_argument("--repeat", type=int, default=7,
+                        help="runs of each analysis, shortest wall time kept (7)")
     parser.add_argument("--cases", nargs="*", metavar="LS/CONTROLLER",
                         help="subset of cases, e.g. stability/kalman (all nine by default)")
     args = parser.parse_args(argv)
