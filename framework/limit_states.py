@@ -15,7 +15,7 @@ import scipy.linalg
 
 from .closed_loop import ClosedLoop
 from .errors import ModelError
-from .linalg import ModeTracker, map_chunks, solve_lyapunov_batch, stack_columns
+from .linalg import ModeTracker, eig_stack, map_chunks, solve_lyapunov_batch, stack_columns
 from .response import check_spectral_density
 from .response import rms as response_rms
 from .sensitivities import (
@@ -355,7 +355,7 @@ class Stability(_LoopLimitState):
         if not finite.size:
             return A, finite, None, None
         Af, dAf = (A, dA) if finite.size == len(A) else (A[finite], dA[:, finite])
-        lam, V = np.linalg.eig(Af)
+        lam, V = eig_stack(Af)
         return A, finite, lam, eigenvalue_derivatives(lam, V, dAf)
 
     def _tracked_derivatives(self, p: Batch, lam_t: np.ndarray) -> np.ndarray:
@@ -629,7 +629,7 @@ class RMSResponse(_LoopLimitState):
         dvar = np.zeros((N, len(keys)))
         finite = np.flatnonzero(np.isfinite(A).all(axis=(1, 2)))
         if finite.size:
-            lam, V = np.linalg.eig(A if finite.size == N else A[finite])
+            lam, V = eig_stack(A if finite.size == N else A[finite])
             ok = lam.real.max(axis=1) < 0
             s = finite[ok]
             if s.size:

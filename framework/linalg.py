@@ -19,6 +19,7 @@ from scipy.linalg import lapack
 __all__ = [
     "ModeTracker",
     "balanced_eigenvectors",
+    "eig_stack",
     "eigenvalues_one",
     "map_chunks",
     "output_variance_batch",
@@ -160,6 +161,32 @@ def eigenvalues_one(A: np.ndarray) -> np.ndarray:
     if info != 0:
         return np.linalg.eigvals(A).astype(complex)
     return wr + 1j * wi
+
+
+def eig_stack(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.linalg.eig`` of a stack (N, n, n) of real matrices: eigenvalues (N, n) and unit
+    eigenvectors (N, n, n), complex.
+
+    A stack of one matrix (a design-point search's point) goes to LAPACK's ``dgeev``
+    directly, the routine NumPy calls, with its real eigenvector pairs put together as NumPy
+    does (``v = vr_j +- i vr_(j+1)``): NumPy's per-call checks and conversions cost a third of
+    the solve at n = 10.  The results agree with NumPy's to rounding (NumPy asks LAPACK for a
+    different workspace, so the blocked reductions round differently); a matrix that is not
+    finite, or a LAPACK failure, goes to ``np.linalg.eig``, which raises its usual error.
+    """
+    if A.shape[0] != 1 or not np.isfinite(A).all():
+        lam, V = np.linalg.eig(A)
+        return lam.astype(complex, copy=False), V.astype(complex, copy=False)
+    wr, wi, _, vr, info = lapack.dgeev(A[0], compute_vl=0)
+    if info != 0:
+        lam, V = np.linalg.eig(A)
+        return lam.astype(complex, copy=False), V.astype(complex, copy=False)
+    V = vr.astype(complex)
+    pair = np.flatnonzero(wi > 0)  # the first of each conjugate pair
+    if pair.size:
+        V[:, pair] += 1j * vr[:, pair + 1]
+        V[:, pair + 1] = np.conj(V[:, pair])
+    return (wr + 1j * wi)[None], V[None]
 
 
 def stack_columns(p: Mapping[str, Any], keys: Sequence[str]) -> np.ndarray:

@@ -24,6 +24,7 @@ from robustrel.errors import ModelError
 from robustrel.examples import spencer1994 as sp
 from robustrel.linalg import (
     ModeTracker,
+    eig_stack,
     eigenvalues_one,
     map_chunks,
     output_variance_batch,
@@ -209,6 +210,23 @@ def test_eigenvalues_one_is_numpy_eigvals_bit_for_bit():
     np.testing.assert_array_equal(eigenvalues_one(np.diag([2.0, -1.0])), [2.0, -1.0])
     with pytest.raises(np.linalg.LinAlgError):  # as np.linalg.eigvals
         eigenvalues_one(np.array([[1.0, np.inf], [0.0, 1.0]]))
+
+
+def test_eig_stack_agrees_with_numpy_eig():
+    rng = np.random.default_rng(8)
+    for n in (1, 2, 5, 10, 16):
+        for N in (1, 1, 1, 3):
+            A = rng.standard_normal((N, n, n)) * rng.uniform(1e-2, 1e2)
+            lam, V = eig_stack(A)
+            lam_np, V_np = np.linalg.eig(A)
+            assert lam.dtype == V.dtype == complex and V.shape == (N, n, n)
+            np.testing.assert_array_equal(lam, lam_np.astype(complex))  # same values, order
+            np.testing.assert_allclose(V, V_np, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(A @ V, V * lam[:, None, :], atol=1e-10 * np.abs(A).max())
+    lam, V = eig_stack(np.diag([-1.0, -2.0])[None])  # real eigenvalues: complex arrays anyway
+    np.testing.assert_array_equal(lam, [[-1.0, -2.0]])
+    with pytest.raises(np.linalg.LinAlgError):
+        eig_stack(np.array([[[1.0, np.nan], [0.0, 1.0]]]))
 
 
 def test_mode_tracker_flags_paths_through_a_collision():
