@@ -7,6 +7,7 @@ solver as the per-sample fallback where the eigenvectors are ill-conditioned).
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -161,6 +162,22 @@ def eigenvalues_one(A: np.ndarray) -> np.ndarray:
     if info != 0:
         return np.linalg.eigvals(A).astype(complex)
     return wr + 1j * wi
+
+
+@functools.cache
+def _arange(n: int) -> np.ndarray:
+    """``np.arange(n)``, read only (shared by the continuation's small per-step tables)."""
+    out = np.arange(n)
+    out.setflags(write=False)
+    return out
+
+
+@functools.cache
+def _identity(n: int) -> np.ndarray:
+    """The boolean identity (n, n), read only."""
+    out = np.eye(n, dtype=bool)
+    out.setflags(write=False)
+    return out
 
 
 def eig_stack(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -403,7 +420,7 @@ class ModeTracker:
         same = lab[:, None] == lab[None, :]
         sep = np.where(same, np.inf, P).min(axis=1)
         near = same & (P < np.minimum(sep[:, None], sep[None, :]))
-        near |= np.eye(len(lam), dtype=bool)  # (itself even where a cluster touches)
+        near |= _identity(len(lam))  # (itself even where a cluster touches)
         if np.count_nonzero(near) == len(lam):  # only the diagonal
             return sep, vel
         w = near.astype(float)
@@ -437,14 +454,19 @@ class ModeTracker:
         n = len(new)
         D = np.abs(new[:, None] - pred[None, :])
         nearest = D.argmin(axis=1)
-        if (D.argmin(axis=0)[nearest] == np.arange(n)).all():
+        rows = _arange(n)
+        if (D.argmin(axis=0)[nearest] == rows).all():
             # every new eigenvalue and its nearest prediction are each other's nearest (the
-            # rule): the greedy matching is that permutation, found without the loop
-            d_ij, s_j = D[np.arange(n), nearest], sep[nearest]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                r = np.where(s_j == np.inf, 0.0,
-                             np.where(s_j > 0, d_ij / s_j, np.where(d_ij > 0, np.inf, 0.0)))
-            return lab_prev[nearest], nearest, float(r.max())
+            # rule): the greedy matching is that permutation, found without the loop; its
+            # largest move relative to the separation in plain Python (as below)
+            worst, inf = 0.0, float("inf")
+            for d_ij, s_j in zip(D[rows, nearest].tolist(), sep[nearest].tolist(), strict=True):
+                if s_j != inf:  # coinciding clusters (s_j = 0): 0 if nothing moved
+                    if s_j > 0:
+                        worst = max(worst, d_ij / s_j)
+                    elif d_ij > 0:
+                        worst = inf
+            return lab_prev[nearest], nearest, worst
         order = np.argsort(D, axis=None, kind="stable").tolist()
         dist, seps, lab0 = D.ravel().tolist(), sep.tolist(), lab_prev.tolist()
         labels, src = [0] * n, [0] * n
