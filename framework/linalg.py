@@ -147,23 +147,6 @@ _PREFETCH_HALVINGS, _PREFETCH_DOUBLINGS = 6, 4
 _ONE_BY_ONE_PATHS = 4
 
 
-def eigenvalues_one(A: np.ndarray) -> np.ndarray:
-    """The eigenvalues (n,) of one real square matrix, as a complex array.
-
-    LAPACK's ``dgeev`` called directly: the routine ``np.linalg.eigvals`` calls, with the same
-    values bit for bit (and the same order), without its per-call checks and conversions,
-    which cost more than the solve itself at the sizes of a continuation step (25 against
-    14 us at n = 10).  A matrix that is not finite, or a LAPACK failure, goes to
-    ``np.linalg.eigvals``, which raises its usual error.
-    """
-    if not np.isfinite(A).all():
-        return np.linalg.eigvals(A)
-    wr, wi, _, _, info = lapack.dgeev(A, compute_vl=0, compute_vr=0)
-    if info != 0:
-        return np.linalg.eigvals(A).astype(complex)
-    return wr + 1j * wi
-
-
 @functools.cache
 def _arange(n: int) -> np.ndarray:
     """``np.arange(n)``, read only (shared by the continuation's small per-step tables)."""
@@ -180,25 +163,60 @@ def _identity(n: int) -> np.ndarray:
     return out
 
 
+#: Largest matrix whose eigenvalues :func:`eigenvalues_one` and :func:`eig_stack` take from
+#: LAPACK directly: NumPy's per-call cost matters only below about this size.
+_DIRECT_LAPACK_MAX = 32
+
+
+@functools.cache
+def _geev_lwork(n: int, vectors: bool) -> int:
+    """The optimal ``dgeev`` workspace for n x n (what NumPy asks LAPACK for, so the blocked
+    reductions round as NumPy's do; SciPy's default, the minimal one, rounds differently and
+    is several times slower on large matrices)."""
+    work, info = lapack.dgeev_lwork(n, compute_vl=0, compute_vr=int(vectors))
+    return max(int(np.real(work)), 1) if info == 0 else max(1, (4 if vectors else 3) * n)
+
+
+def eigenvalues_one(A: np.ndarray) -> np.ndarray:
+    """The eigenvalues (n,) of one real square matrix, as a complex array.
+
+    Up to ``_DIRECT_LAPACK_MAX`` rows, LAPACK's ``dgeev`` called directly with the workspace
+    NumPy asks for: the routine ``np.linalg.eigvals`` calls, with the same values bit for bit
+    (and the same order), without its per-call checks and conversions, which cost more than
+    the solve itself at the sizes of a continuation step (21 against 14 us at n = 10).  Larger
+    matrices, a matrix that is not finite, or a LAPACK failure go to ``np.linalg.eigvals``
+    (which raises its usual error).
+    """
+    n = A.shape[0]
+    if n > _DIRECT_LAPACK_MAX or not np.isfinite(A).all():
+        return np.linalg.eigvals(A).astype(complex, copy=False)
+    wr, wi, _, _, info = lapack.dgeev(A, compute_vl=0, compute_vr=0,
+                                      lwork=_geev_lwork(n, False))
+    if info != 0:
+        return np.linalg.eigvals(A).astype(complex)
+    return wr + 1j * wi
+
+
 def eig_stack(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``np.linalg.eig`` of a stack (N, n, n) of real matrices: eigenvalues (N, n) and unit
     eigenvectors (N, n, n), complex.
 
-    A stack of one matrix (a design-point search's point) goes to LAPACK's ``dgeev``
-    directly, the routine NumPy calls, with its real eigenvector pairs put together as NumPy
-    does (``v = vr_j +- i vr_(j+1)``): NumPy's per-call checks and conversions cost a third of
-    the solve at n = 10.  The results agree with NumPy's to rounding (NumPy asks LAPACK for a
-    different workspace, so the blocked reductions round differently); a matrix that is not
-    finite, or a LAPACK failure, goes to ``np.linalg.eig``, which raises its usual error.
+    A stack of one small matrix (a design-point search's point; up to ``_DIRECT_LAPACK_MAX``
+    rows) goes to LAPACK's ``dgeev`` directly, with NumPy's workspace, and its real
+    eigenvector pairs are put together as NumPy does (``v = vr_j +- i vr_(j+1)``): the same
+    values bit for bit, without NumPy's per-call checks and conversions (a third of the solve
+    at n = 10).  Anything else, a matrix that is not finite, or a LAPACK failure goes to
+    ``np.linalg.eig`` (which raises its usual error).
     """
-    if A.shape[0] != 1 or not np.isfinite(A).all():
+    n = A.shape[-1]
+    if A.shape[0] != 1 or n > _DIRECT_LAPACK_MAX or not np.isfinite(A).all():
         lam, V = np.linalg.eig(A)
         return lam.astype(complex, copy=False), V.astype(complex, copy=False)
-    wr, wi, _, vr, info = lapack.dgeev(A[0], compute_vl=0)
+    wr, wi, _, vr, info = lapack.dgeev(A[0], compute_vl=0, lwork=_geev_lwork(n, True))
     if info != 0:
         lam, V = np.linalg.eig(A)
         return lam.astype(complex, copy=False), V.astype(complex, copy=False)
-    V = vr.astype(complex)
+    V = vr.astype(complex, order="C")  # NumPy's layout: later products sum in its order
     pair = np.flatnonzero(wi > 0)  # the first of each conjugate pair
     if pair.size:
         V[:, pair] += 1j * vr[:, pair + 1]

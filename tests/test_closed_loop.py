@@ -201,7 +201,7 @@ def _diagonal_paths(depth: np.ndarray):
 
 def test_eigenvalues_one_is_numpy_eigvals_bit_for_bit():
     rng = np.random.default_rng(3)
-    for n in (1, 2, 7, 10, 31):
+    for n in (1, 2, 7, 10, 31, 40):
         for _ in range(20):
             A = rng.standard_normal((n, n)) * rng.uniform(1e-3, 1e3)
             lam = eigenvalues_one(A)
@@ -214,14 +214,15 @@ def test_eigenvalues_one_is_numpy_eigvals_bit_for_bit():
 
 def test_eig_stack_agrees_with_numpy_eig():
     rng = np.random.default_rng(8)
-    for n in (1, 2, 5, 10, 16):
+    for n in (1, 2, 5, 10, 16, 40):  # (40: NumPy's own route)
         for N in (1, 1, 1, 3):
             A = rng.standard_normal((N, n, n)) * rng.uniform(1e-2, 1e2)
             lam, V = eig_stack(A)
             lam_np, V_np = np.linalg.eig(A)
             assert lam.dtype == V.dtype == complex and V.shape == (N, n, n)
-            np.testing.assert_array_equal(lam, lam_np.astype(complex))  # same values, order
-            np.testing.assert_allclose(V, V_np, rtol=0, atol=1e-12)
+            np.testing.assert_array_equal(lam, lam_np.astype(complex))  # the same values
+            np.testing.assert_array_equal(V, V_np.astype(complex))  # bit for bit, in order
+            assert V.flags.c_contiguous  # (as NumPy's: a product sums in the layout's order)
             np.testing.assert_allclose(A @ V, V * lam[:, None, :], atol=1e-10 * np.abs(A).max())
     lam, V = eig_stack(np.diag([-1.0, -2.0])[None])  # real eigenvalues: complex arrays anyway
     np.testing.assert_array_equal(lam, [[-1.0, -2.0]])
