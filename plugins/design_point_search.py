@@ -101,7 +101,10 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
         Stop, before evaluating anything there, when the HL-RF step points beyond this
         reliability index at two iterates in a row, or at one iterate already beyond it (the
         tangent planes put the design point there); the search is then marked
-        ``abandoned``.  After one such step the line search starts at the limit's radius.
+        ``abandoned``.  After one such step the line search starts at the limit's radius;
+        with an exact gradient that first trial is differentiated anyway, and when the
+        merit test rejects it while its own tangent plane also points beyond the limit, that
+        is the second plane in a row and the search stops there instead of backtracking.
         The caller passes the best index found so far plus its window, so that no
         evaluations go to regions that cannot matter.
     avoid : list of (q,) arrays, optional
@@ -169,7 +172,8 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
         if over:  # the first trial no farther out than the limit
             t = min(1.0, max(_step_to_radius(u, d, abandon_beyond), 1e-3))
         accepted = False
-        for _ in range(30):
+        beyond_again = False
+        for k_try in range(30):
             trial = u + t * d
             gt = value(trial)
             if np.isfinite(gt):
@@ -177,7 +181,26 @@ def find_design_point(problem: ReliabilityProblem, component: int, u0: np.ndarra
                 if mt <= merit + 1e-4 * t * min(slope, 0.0):
                     accepted = True
                     break
+                if over and k_try == 0 and exact and trial_grad is not None and gt > 0:
+                    # the rejected first trial, at the limit's radius, is differentiated
+                    # already: its tangent plane is the second in a row when it too puts the
+                    # design point beyond the limit (backtracking would only take the search
+                    # back towards the iterate whose plane did so first)
+                    ngt2 = float(trial_grad @ trial_grad)
+                    if ngt2 > 0 and np.isfinite(ngt2):
+                        reach_t = float(np.linalg.norm(((trial_grad @ trial - gt) / ngt2)
+                                                       * trial_grad))
+                        if reach_t > abandon_beyond:
+                            beyond_again = True
+                            break
             t *= 0.5
+        if beyond_again:
+            messages.append(f"abandoned: the tangent planes at |u| = {np.linalg.norm(u):.3g} "
+                            f"and at the first trial, |u| = {np.linalg.norm(trial):.3g}, put "
+                            f"the design point at beta = {reach:.3g} and {reach_t:.3g} > "
+                            f"{abandon_beyond:.3g}")
+            abandoned = True
+            break
         if not accepted:
             messages.append(f"line search stalled at iteration {it}")
             stalled = True

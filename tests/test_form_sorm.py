@@ -316,6 +316,35 @@ def test_search_stops_where_it_would_find_a_known_point_again_or_leave_the_windo
     assert "two iterates" in far.messages[-1] and "> 2.5" in far.messages[-1]
 
 
+def test_search_stops_at_a_rejected_first_trial_whose_plane_points_beyond_the_limit():
+    # a plane at beta 30 (g = 3 - 0.1 u_last, exact gradient): the plane at the mean overshoots
+    # the limit 4, the line search's first trial at radius 4 is rejected by the merit test, and
+    # its own plane points beyond 4 too: the search stops after that one evaluation instead of
+    # backtracking towards the mean and stopping at the next iterate
+    from robustrel.plugins.design_point_search import SearchOptions, find_design_point
+
+    class Shallow(_ExactParaboloid):
+        def evaluate(self, p):
+            return (3.0 - 0.1 * self._u(p)[:, -1])[:, None]
+
+        def gradient(self, p):
+            G = np.zeros((len(self._u(p)), 1, self.q))
+            G[:, 0, -1] = -0.1
+            return self.evaluate(p), G
+
+    ls = Shallow(np.zeros(2))
+    prob = ReliabilityProblem(ParameterSpace({n: normal(0.0, 1.0) for n in ls.parameter_names}),
+                              ls)
+    g, J = prob.gradient_u(np.zeros(3))
+    n0 = prob.n_evaluations
+    s = find_design_point(prob, 0, np.zeros(3), g[0], J[0], 3.0, SearchOptions(),
+                          abandon_beyond=4.0)
+    assert s.abandoned and not s.converged, s.messages
+    assert prob.n_evaluations - n0 == 1
+    assert "first trial" in s.messages[-1] and "> 4" in s.messages[-1]
+    np.testing.assert_allclose(s.u, 0.0)  # still at the iterate (the trial was not taken)
+
+
 class _ExactParaboloid(LimitState):
     """``3 - u_q + sum(kappa_i u_i^2) / 2`` with its exact gradient, in any dimension."""
 
