@@ -411,6 +411,38 @@ def test_one_overshooting_tangent_plane_does_not_drop_a_design_point_in_the_wind
         1 - stats.norm.cdf(1.0) * stats.norm.cdf(3.0669389639798386), rel=1e-6)
 
 
+def test_one_overshooting_tangent_plane_with_an_exact_gradient():
+    # the wavy surface above with its exact gradient, where a rejected first trial's own
+    # plane may end a search: the design point in the window is still found
+    class Wavy(LimitState):
+        has_gradient = True
+        name = "wavy"
+
+        @property
+        def parameter_names(self):
+            return ("a", "b")
+
+        @property
+        def component_labels(self):
+            return ("lin", "wavy")
+
+        def evaluate(self, p):
+            a, b = np.asarray(p["a"], dtype=float), np.asarray(p["b"], dtype=float)
+            return np.column_stack([1.0 - b, 3.0 - a - 0.45 * np.sin(2 * a)])
+
+        def gradient(self, p):
+            a = np.asarray(p["a"], dtype=float)
+            G = np.zeros((len(a), 2, 2))
+            G[:, 0, 1] = -1.0
+            G[:, 1, 0] = -1.0 - 0.9 * np.cos(2 * a)
+            return self.evaluate(p), G
+
+    space = ParameterSpace({"a": normal(0.0, 1.0), "b": normal(0.0, 1.0)})
+    res = analyze(ReliabilityProblem(space, Wavy()), method="form")
+    betas = {dp.label: dp.beta for dp in res.design_points}
+    assert betas["wavy"] == pytest.approx(3.0669, abs=1e-3)
+
+
 def test_lanczos_saddle_check_with_a_gradient_along_the_ones_vector():
     # the gradient at the design point is parallel to (1, ..., 1): a start vector built from it
     # would be zero after projection (ARPACK error -9)
