@@ -92,6 +92,7 @@ class ClosedLoop:
                              "actuator")
         self._structure, self._controller, self._delay = structure, controller, delay
         self._real = real
+        self._gains_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         # fixed with the parts (read on every evaluation)
         extra = (delay.parameter,) if delay is not None else ()
         self._parameter_names = (*structure.parameter_names, *extra)
@@ -148,6 +149,19 @@ class ClosedLoop:
             ok = ok & (tau > 0)
         return ok, why
 
+    def _delayed_gains(self, Dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Dq Dk`` and ``Dq Ck`` for the delay's feedthrough ``Dq``: worked out once when
+        ``Dq`` is the same for every sample (a Pade block's is), otherwise for this batch."""
+        _, _, Ck, Dk = self._real
+        if Dq.ndim == 2:
+            cached = self._gains_cache
+            if cached is not None and cached[0] is Dq:
+                return cached[1], cached[2]
+            DqDk, DqCk = Dq @ Dk, Dq @ Ck
+            self._gains_cache = (Dq, DqDk, DqCk)
+            return DqDk, DqCk
+        return Dq @ Dk, Dq @ Ck
+
     def assemble(self, p: Mapping[str, np.ndarray]) -> ClosedLoopBatch:
         """Closed-loop matrices for a batch of parameters (name -> (N,) arrays)."""
         plant = self.structure.matrices(p)
@@ -168,11 +182,11 @@ class ClosedLoop:
         ncl = n + nq + nk
         sz, sq, sk = slice(0, n), slice(n, n + nq), slice(n + nq, ncl)
         # u = L^{-1} (Dq Dk Cy z + Cq q + Dq Ck xk),  L = I - Dq Dk Dy
-        DqDk = Dq @ Dk
+        DqDk, DqCk = self._delayed_gains(Dq)
         rhs = np.zeros((N, r, ncl))
         rhs[:, :, sz] = DqDk @ Cy
         rhs[:, :, sq] = Cq
-        rhs[:, :, sk] = Dq @ Ck
+        rhs[:, :, sk] = DqCk
         # no feedthrough from the actuator to the sensors (displacement, velocity): L = I
         U = np.linalg.solve(np.eye(r) - DqDk @ Dy, rhs) if Dy.any() else rhs
         Y = Dy @ U

@@ -80,7 +80,9 @@ def balanced_eigenvectors(V: np.ndarray, d: np.ndarray
     enough for modal formulas (1-norm condition number below ``_COND_LIMIT``, from the inverse
     needed anyway: an SVD would cost more)."""
     Vb = V / d[None, :, None]
-    Vb = Vb / np.linalg.norm(Vb, axis=1, keepdims=True)
+    # the column norms as np.linalg.norm(Vb, axis=1, keepdims=True) computes them (the same
+    # bits), without its argument handling
+    Vb = Vb / np.sqrt(np.add.reduce((Vb.conj() * Vb).real, axis=1, keepdims=True))
     with np.errstate(all="ignore"):
         Vi = np.linalg.inv(Vb)
         cond = np.abs(Vb).sum(axis=1).max(axis=1) * np.abs(Vi).sum(axis=1).max(axis=1)
