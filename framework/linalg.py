@@ -190,13 +190,12 @@ def eigenvalues_one(A: np.ndarray) -> np.ndarray:
     (which raises its usual error).
     """
     n = A.shape[0]
-    if n > _DIRECT_LAPACK_MAX or not np.isfinite(A).all():
-        return np.linalg.eigvals(A).astype(complex, copy=False)
-    wr, wi, _, _, info = lapack.dgeev(A, compute_vl=0, compute_vr=0,
-                                      lwork=_geev_lwork(n, False))
-    if info != 0:
-        return np.linalg.eigvals(A).astype(complex)
-    return wr + 1j * wi
+    if n <= _DIRECT_LAPACK_MAX and np.isfinite(A).all():
+        wr, wi, _, _, info = lapack.dgeev(A, compute_vl=0, compute_vr=0,
+                                          lwork=_geev_lwork(n, False))
+        if info == 0:
+            return wr + 1j * wi
+    return np.linalg.eigvals(A).astype(complex, copy=False)
 
 
 def eig_stack(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -211,19 +210,17 @@ def eig_stack(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ``np.linalg.eig`` (which raises its usual error).
     """
     n = A.shape[-1]
-    if A.shape[0] != 1 or n > _DIRECT_LAPACK_MAX or not np.isfinite(A).all():
-        lam, V = np.linalg.eig(A)
-        return lam.astype(complex, copy=False), V.astype(complex, copy=False)
-    wr, wi, _, vr, info = lapack.dgeev(A[0], compute_vl=0, lwork=_geev_lwork(n, True))
-    if info != 0:
-        lam, V = np.linalg.eig(A)
-        return lam.astype(complex, copy=False), V.astype(complex, copy=False)
-    V = vr.astype(complex, order="C")  # NumPy's layout: later products sum in its order
-    pair = np.flatnonzero(wi > 0)  # the first of each conjugate pair
-    if pair.size:
-        V[:, pair] += 1j * vr[:, pair + 1]
-        V[:, pair + 1] = np.conj(V[:, pair])
-    return (wr + 1j * wi)[None], V[None]
+    if A.shape[0] == 1 and n <= _DIRECT_LAPACK_MAX and np.isfinite(A).all():
+        wr, wi, _, vr, info = lapack.dgeev(A[0], compute_vl=0, lwork=_geev_lwork(n, True))
+        if info == 0:
+            V = vr.astype(complex, order="C")  # NumPy's layout: later products sum in its order
+            pair = np.flatnonzero(wi > 0)  # the first of each conjugate pair
+            if pair.size:
+                V[:, pair] += 1j * vr[:, pair + 1]
+                V[:, pair + 1] = np.conj(V[:, pair])
+            return (wr + 1j * wi)[None], V[None]
+    lam, V = np.linalg.eig(A)
+    return lam.astype(complex, copy=False), V.astype(complex, copy=False)
 
 
 def stack_columns(p: Mapping[str, Any], keys: Sequence[str]) -> np.ndarray:
@@ -439,12 +436,19 @@ class ModeTracker:
         P = np.abs(lam[:, None] - lam[None, :])
         same = lab[:, None] == lab[None, :]
         sep = np.where(same, np.inf, P).min(axis=1)
-        near = same & (P < np.minimum(sep[:, None], sep[None, :]))
-        near |= _identity(len(lam))  # (itself even where a cluster touches)
-        if np.count_nonzero(near) == len(lam):  # only the diagonal
-            return sep, vel
-        w = near.astype(float)
-        return sep, (w @ vel) / w.sum(axis=1)
+        w = ModeTracker._near_weights(P, same, sep)
+        return sep, (vel if w is None else (w @ vel) / w.sum(axis=1))
+
+    @staticmethod
+    def _near_weights(P: np.ndarray, same: np.ndarray, sep: np.ndarray) -> np.ndarray | None:
+        """The weights (..., n, n) of :meth:`_near_mean` from the distance table ``P``, the
+        same-cluster mask and the separations ``sep`` (..., n) from other clusters; None when
+        every eigenvalue is only near itself (the rule)."""
+        near = same & (P < np.minimum(sep[..., :, None], sep[..., None, :]))
+        near |= _identity(P.shape[-1])  # (itself even where a cluster touches)
+        if np.count_nonzero(near) == near.size // near.shape[-1]:  # only the diagonals
+            return None
+        return near.astype(float)
 
     @staticmethod
     def _near_mean(lam: np.ndarray, lab: np.ndarray, vel: np.ndarray) -> np.ndarray:
@@ -457,12 +461,9 @@ class ModeTracker:
         mean moves the group as a whole, and the matching within a cluster does not matter."""
         P = np.abs(lam[..., :, None] - lam[..., None, :])
         same = lab[..., :, None] == lab[..., None, :]
-        sep = np.where(same, np.inf, P).min(axis=-1)
-        near = same & (P < np.minimum(sep[..., :, None], sep[..., None, :]))
-        near |= np.eye(lam.shape[-1], dtype=bool)  # (itself even where a cluster touches)
-        if np.count_nonzero(near) == near.size // near.shape[-1]:  # only the diagonals
+        w = ModeTracker._near_weights(P, same, np.where(same, np.inf, P).min(axis=-1))
+        if w is None:
             return vel
-        w = near.astype(float)
         return np.einsum("...ij,...j->...i", w, vel) / w.sum(axis=-1)
 
     @staticmethod
