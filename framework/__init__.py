@@ -3,25 +3,20 @@
 Probability of instability, of RMS response exceedance and of RMS control exceedance for a
 controlled LTI structure with random parameters (Spencer et al., Structural Safety 15, 1994), with
 interchangeable, pluggy-registered back-ends.
+
+What a user poses a problem with and reads the answer from is here; what a back-end needs
+besides is in :mod:`robustrel.plugin`.  Every other module whose name starts with ``_`` is
+private.
 """
 
 from __future__ import annotations
 
-from .api import analyze, backends
-from .backend import Backend, Capabilities
-from .closed_loop import ClosedLoop
-from .controllers import Controller, LTIController, StaticGain
-from .delay import Delay
-from .errors import (
-    AnalysisError,
-    BackendNotFoundError,
-    CapabilityError,
-    ModelError,
-    RobustrelError,
-)
-from .hookspecs import hookimpl
-from .limit_states import FunctionLimitState, LimitState, RMSControl, RMSResponse, Stability
-from .parameters import (
+from ._api import analyze, backends
+from ._closed_loop import ClosedLoop
+from ._controllers import Controller, LTIController, StaticGain
+from ._delay import Delay
+from ._limit_states import FunctionLimitState, LimitState
+from ._parameters import (
     Parameter,
     ParameterSpace,
     deterministic,
@@ -31,20 +26,25 @@ from .parameters import (
     truncated_normal,
     uniform,
 )
-from .problem import ReliabilityProblem
-from .registry import get_registry
-from .response import rms
-from .results import DesignPoint, ReliabilityResult
-from .structures import ShearBuilding, Structure
-from .system import series_system
+from ._problem import ReliabilityProblem
+from ._response import rms
+from ._results import DesignPoint, ReliabilityResult
+from ._rms_limit_states import RMSControl, RMSResponse
+from ._stability import Stability
+from ._structures import ShearBuilding, Structure
+from .errors import (
+    AnalysisError,
+    BackendNotFoundError,
+    CapabilityError,
+    ModelError,
+    RobustrelError,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
     "AnalysisError",
-    "Backend",
     "BackendNotFoundError",
-    "Capabilities",
     "CapabilityError",
     "ClosedLoop",
     "Controller",
@@ -68,13 +68,10 @@ __all__ = [
     "analyze",
     "backends",
     "deterministic",
-    "get_registry",
-    "hookimpl",
     "lognormal",
     "marginal",
     "normal",
     "rms",
-    "series_system",
     "truncated_normal",
     "uniform",
 ]

@@ -16,12 +16,12 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from . import standard_normal
-from .backend import Backend
+from . import _standard_normal as standard_normal
+from ._backend import Backend
+from ._problem import ReliabilityProblem
+from ._results import ReliabilityResult
 from .errors import RobustrelError
-from .problem import ReliabilityProblem
 from .registry import get_registry
-from .results import ReliabilityResult
 
 __all__ = ["ComparisonRow", "agreement", "compare"]
 

@@ -75,10 +75,10 @@ from typing import Any
 import control
 import numpy as np
 
-from .controllers import LTIController, StaticGain
-from .delay import Delay
+from ._controllers import LTIController, StaticGain
+from ._delay import Delay
+from ._structures import ShearBuilding, Structure
 from .errors import ModelError
-from .structures import ShearBuilding, Structure
 
 __all__ = [
     "PAPER_PHASE_FREQUENCY",

@@ -14,7 +14,7 @@ from typing import Any
 import pluggy
 
 from . import hookspecs
-from .backend import Backend
+from ._backend import Backend
 from .errors import BackendNotFoundError, ModelError
 
 __all__ = ["BackendInfo", "BackendRegistry", "get_registry", "reset"]

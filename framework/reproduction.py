@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from . import standard_normal
-from .api import analyze
+from . import _standard_normal as standard_normal
+from ._api import analyze
 from .errors import ModelError
 from .examples import spencer1994 as sp
 
@@ -99,11 +99,11 @@ def threedof_figures(folder: str, *, n_samples: int = 5_000, seed: int = 0) -> l
     (with the uncontrolled building) and of the RMS control action."""
     from pathlib import Path
 
-    from .closed_loop import ClosedLoop
-    from .controllers import StaticGain
-    from .figures import monte_carlo_rms, plot_cdfs
-    from .limit_states import Stability
-    from .structures import ShearBuilding
+    from ._closed_loop import ClosedLoop
+    from ._controllers import StaticGain
+    from ._figures import monte_carlo_rms, plot_cdfs
+    from ._stability import Stability
+    from ._structures import ShearBuilding
 
     labels = {"state_feedback_g200": "Structural state feedback, gamma=200",
               "accel_feedback_g200": "Acceleration feedback, gamma=200",
@@ -140,7 +140,7 @@ def sdof_figures(folder: str, *, n_samples: int = 20_000, seed: int = 0) -> list
     action of the three SDOF controllers, as PNG files in ``folder``."""
     from pathlib import Path
 
-    from .figures import monte_carlo_rms, plot_cdfs
+    from ._figures import monte_carlo_rms, plot_cdfs
 
     labels = {"lqr": "LQR", "phase": "Phase-corrected", "kalman": "Kalman filter"}
     space = sp.sdof_space()
@@ -212,11 +212,11 @@ def _point_records(table: str, controller: str, label: Any, pub: Mapping[str, An
 def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
                    progress: Callable[[str], None] | None = None) -> list[Record]:
     """Tables 8-10 of the three-story building and the nominal claims of section 3.2."""
-    from .api import analyze as run
-    from .closed_loop import ClosedLoop
-    from .controllers import StaticGain
-    from .response import rms
-    from .structures import ShearBuilding
+    from ._api import analyze as run
+    from ._closed_loop import ClosedLoop
+    from ._controllers import StaticGain
+    from ._response import rms
+    from ._structures import ShearBuilding
 
     ref = sp.reference()["three_dof"]
     names = ref["importance_columns"]
@@ -293,9 +293,9 @@ def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
 def delay_1ms_claim(*, method: str = "sorm") -> list[Record]:
     """The text's claim for a 1 ms mean delay (10 % COV): probability of instability of the
     acceleration-feedback controllers, kept as designed for 36 ms and redesigned for 1 ms."""
-    from .api import analyze as run
-    from .limit_states import Stability
-    from .problem import ReliabilityProblem
+    from ._api import analyze as run
+    from ._problem import ReliabilityProblem
+    from ._stability import Stability
 
     ref = sp.reference()["three_dof"]["table8_stability"]["text_tau_1ms"]
     space = sp.threedof_space(tau=(0.001, 0.0001))

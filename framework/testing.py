@@ -24,13 +24,13 @@ from typing import Any
 import numpy as np
 from scipy import integrate, stats
 
-from .backend import Backend
+from ._backend import Backend
+from ._limit_states import FunctionLimitState
+from ._parameters import ParameterSpace, lognormal, normal
+from ._problem import ReliabilityProblem
+from ._results import ReliabilityResult
 from .errors import CapabilityError, RobustrelError
-from .limit_states import FunctionLimitState
-from .parameters import ParameterSpace, lognormal, normal
-from .problem import ReliabilityProblem
 from .registry import get_registry
-from .results import ReliabilityResult
 
 __all__ = [
     "CHECKS",

@@ -27,9 +27,17 @@ from typing import Any
 import chaospy
 import numpy as np
 
-from robustrel import Backend, Capabilities, ReliabilityProblem, ReliabilityResult, hookimpl
-from robustrel.errors import AnalysisError, ModelError
-from robustrel.estimators import beta_from_probability, clopper_pearson
+from robustrel.plugin import (
+    AnalysisError,
+    Backend,
+    Capabilities,
+    ModelError,
+    ReliabilityProblem,
+    ReliabilityResult,
+    beta_from_probability,
+    clopper_pearson,
+    hookimpl,
+)
 
 __all__ = ["ChaospyPCE"]
 

@@ -13,8 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize
 
-from robustrel import ReliabilityProblem
-from robustrel.errors import ModelError
+from robustrel.plugin import ModelError, ReliabilityProblem
 
 __all__ = ["PilotPoint", "Search", "SearchOptions", "find_design_point", "pilot_search"]
 
@@ -286,7 +285,7 @@ def pilot_search(problem: ReliabilityProblem, g0: np.ndarray, J0: np.ndarray,
                  g_scale: float, options: SearchOptions, *, max_iterations: int = 10
                  ) -> PilotPoint:
     """HL-RF steps onto the nearest tangent plane of the limit state's untracked functions
-    (:meth:`~robustrel.limit_states.LimitState.untracked_gradient`), until a point fails or
+    (:meth:`~robustrel._limit_states.LimitState.untracked_gradient`), until a point fails or
     the steps converge on one of them.
 
     At each point every untracked function ``g_k`` gives a tangent plane; the step goes to the
@@ -301,7 +300,7 @@ def pilot_search(problem: ReliabilityProblem, g0: np.ndarray, J0: np.ndarray,
     Parameters
     ----------
     problem : ReliabilityProblem
-        Offers :meth:`~robustrel.problem.ReliabilityProblem.untracked_gradient_u`; counts
+        Offers :meth:`~robustrel._problem.ReliabilityProblem.untracked_gradient_u`; counts
         every point evaluated.
     g0, J0 : (m,) and (m, q) arrays
         Values and u-space Jacobian of the components at the mean (their planes start it).

@@ -17,16 +17,17 @@ import numpy as np
 from scipy import stats
 from scipy.sparse.linalg import ArpackError, ArpackNoConvergence, LinearOperator, eigsh
 
-from robustrel import (
+from robustrel.plugin import (
+    AnalysisError,
     Backend,
     Capabilities,
     DesignPoint,
+    ModelError,
     ReliabilityProblem,
     ReliabilityResult,
     series_system,
     standard_normal,
 )
-from robustrel.errors import AnalysisError, ModelError
 
 from .design_point_search import Search, SearchOptions, find_design_point, pilot_search
 from .sorm_formulas import principal_curvatures

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from robustrel import hookimpl
+from robustrel.plugin import hookimpl
 
 from .form_backend import FORMBackend
 from .sorm_backend import SORMBackend

@@ -23,17 +23,20 @@ from typing import Any
 import numpy as np
 import openturns as ot
 
-from robustrel import (
+from robustrel.plugin import (
     Backend,
     Capabilities,
+    CapabilityError,
     DesignPoint,
+    ModelError,
     ReliabilityProblem,
     ReliabilityResult,
+    beta_from_probability,
+    check_sampling_budget,
+    empirical_cdf,
     hookimpl,
     standard_normal,
 )
-from robustrel.errors import CapabilityError, ModelError
-from robustrel.estimators import beta_from_probability, check_sampling_budget, empirical_cdf
 
 __all__ = ["OpenTURNSFORM", "OpenTURNSIS", "OpenTURNSMCS", "OpenTURNSSORM", "OpenTURNSSubset",
            "joint_distribution"]

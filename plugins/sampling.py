@@ -12,20 +12,18 @@ from typing import Any
 import numpy as np
 from scipy import special, stats
 
-from robustrel import (
+from robustrel.plugin import (
     Backend,
     Capabilities,
+    ModelError,
     ReliabilityProblem,
     ReliabilityResult,
-    get_registry,
-    hookimpl,
-)
-from robustrel.errors import ModelError
-from robustrel.estimators import (
     beta_from_probability,
     check_sampling_budget,
     clopper_pearson,
     empirical_cdf,
+    get_registry,
+    hookimpl,
 )
 
 __all__ = ["ImportanceSampling", "MonteCarlo"]

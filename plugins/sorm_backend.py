@@ -8,14 +8,14 @@ from typing import Any
 
 import numpy as np
 
-from robustrel import (
+from robustrel.plugin import (
     DesignPoint,
+    ModelError,
     ReliabilityProblem,
     ReliabilityResult,
+    series_probability,
     standard_normal,
 )
-from robustrel.errors import ModelError
-from robustrel.system import series_probability
 
 from .form_backend import FORMBackend
 from .sorm_formulas import FORMULAS, curvatures, sorm_probabilities

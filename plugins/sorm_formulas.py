@@ -17,7 +17,7 @@ import math
 import numpy as np
 from scipy import integrate
 
-from robustrel import standard_normal
+from robustrel.plugin import standard_normal
 
 __all__ = ["FORMULAS", "curvatures", "principal_curvatures", "sorm_probabilities"]
 

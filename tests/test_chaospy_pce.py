@@ -10,6 +10,7 @@ import pytest
 from scipy import stats
 
 import robustrel
+import robustrel.plugin
 from robustrel import (
     FunctionLimitState,
     ParameterSpace,
@@ -51,7 +52,7 @@ def linear_result() -> ReliabilityResult:
 # ---------------------------------------------------------------------- registration and options
 def test_registered_with_declared_capabilities():
     assert "chaospy-pce" in robustrel.backends()
-    cls = robustrel.get_registry().get("chaospy-pce")
+    cls = robustrel.plugin.get_registry().get("chaospy-pce")
     assert cls is ChaospyPCE and cls.method == "PCE"
     caps = cls.capabilities
     assert caps.cdf and caps.correlated_inputs and caps.series_systems
@@ -171,7 +172,7 @@ def test_evaluation_count_is_training_plus_validation(scheme, n_train):
 
 
 def test_counted_problem_matches_reported_count():
-    problem = linear_problem().counted()
+    problem = linear_problem().fresh()
     res = ChaospyPCE(order=1, n_surrogate_samples=1000)._analyze(problem,
                                                                 np.random.default_rng(0))
     assert problem.n_evaluations == res.diagnostics["n_training"] + 1000 == 2 * 3 + 1000

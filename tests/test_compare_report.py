@@ -9,9 +9,10 @@ import sys
 import pytest
 
 import robustrel
-from robustrel import Backend, Capabilities
+import robustrel.plugin
 from robustrel.compare import compare
 from robustrel.examples import spencer1994 as sp
+from robustrel.plugin import Backend, Capabilities
 from robustrel.report import format_rows, write_json, write_markdown
 
 FIELDS = {"controller", "limit_state", "backend", "method", "status", "probability", "beta",
@@ -31,7 +32,7 @@ class Explodes(Backend):
 
 
 def _rows():
-    reg = robustrel.get_registry()
+    reg = robustrel.plugin.get_registry()
     backends = [reg.create("sorm"), reg.create("form"), Explodes(),
                 reg.create("is", target_cov=0.1),
                 reg.create("mcs", max_samples=20_000, batch_size=10_000)]
@@ -65,7 +66,7 @@ def test_compare_keeps_every_row_and_flags_honestly(tmp_path):
 
 def test_cli_backends_json(tmp_path):
     out = tmp_path / "b.json"
-    subprocess.run([sys.executable, "-m", "robustrel.cli", "backends", "--json", str(out)],
+    subprocess.run([sys.executable, "-m", "robustrel._cli", "backends", "--json", str(out)],
                    check=True, capture_output=True, text=True)
     data = json.loads(out.read_text())
     names = {d["name"] for d in data}
@@ -80,7 +81,7 @@ def test_cli_backends_json(tmp_path):
 def test_cli_compare_json(tmp_path):
     out = tmp_path / "c.json"
     proc = subprocess.run(
-        [sys.executable, "-m", "robustrel.cli", "compare", "spencer1994-sdof", "--controller",
+        [sys.executable, "-m", "robustrel._cli", "compare", "spencer1994-sdof", "--controller",
          "lqr", "--limit-state", "rms_control", "--backends", "sorm,form,is,mcs",
          "--option", "mcs.max_samples=50000", "--json", str(out)],
         check=True, capture_output=True, text=True)

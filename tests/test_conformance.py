@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 
 import robustrel
-from robustrel import Backend, Capabilities, ReliabilityResult
+import robustrel.plugin
+from robustrel.plugin import Backend, Capabilities, ReliabilityResult
 from robustrel.testing import CHECKS, check_backend, parametrize_with_checks
 
 # cheap but honest settings for the sampling back-ends
-BUILT_IN = [robustrel.get_registry().create(n) for n in robustrel.backends()
+BUILT_IN = [robustrel.plugin.get_registry().create(n) for n in robustrel.backends()
             if n not in ("mcs",)]
-BUILT_IN.append(robustrel.get_registry().create("mcs", target_cov=0.03, max_samples=400_000))
+BUILT_IN.append(robustrel.plugin.get_registry().create("mcs", target_cov=0.03, max_samples=400_000))
 
 
 @parametrize_with_checks(BUILT_IN)
@@ -30,7 +31,7 @@ class WrongProbability(Backend):
         self.factor = factor
 
     def _analyze(self, problem, rng):
-        inner = robustrel.get_registry().create("form").analyze(problem)
+        inner = robustrel.plugin.get_registry().create("form").analyze(problem)
         problem.counter.add(inner.n_evaluations)
         p = min(inner.failure_probability * self.factor, 0.5)
         from scipy.stats import norm

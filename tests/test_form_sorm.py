@@ -14,8 +14,8 @@ from robustrel import (
     analyze,
     lognormal,
     normal,
-    series_system,
 )
+from robustrel.plugin import series_system
 
 pytestmark = pytest.mark.filterwarnings("ignore:The balance properties of Sobol:UserWarning")
 
@@ -495,7 +495,7 @@ def test_failing_seed_steps_onto_the_nearest_tangent_plane_and_seeds_its_compone
     from robustrel.plugins.design_point_search import SearchOptions, pilot_search
 
     space = ParameterSpace({"u0": normal(0.0, 1.0), "u1": normal(0.0, 1.0)})
-    prob = ReliabilityProblem(space, _UnlabelledSurfaces()).counted()
+    prob = ReliabilityProblem(space, _UnlabelledSurfaces()).fresh()
     g0, J0 = prob.gradient_u(np.zeros(2))
     n0 = prob.n_evaluations
     seed = pilot_search(prob, g0, J0, 3.0, SearchOptions())
@@ -537,7 +537,7 @@ def test_pilot_search_budget_domain_and_planes():
     from robustrel.plugins.design_point_search import SearchOptions, pilot_search
 
     space = ParameterSpace({"u0": normal(0.0, 1.0), "u1": normal(0.0, 1.0)})
-    prob = ReliabilityProblem(space, _CurvedSurfaces()).counted()
+    prob = ReliabilityProblem(space, _CurvedSurfaces()).fresh()
     g0, J0 = prob.gradient_u(np.zeros(2))
     free = SearchOptions(stop_outside_physical=False)
     for budget in (1, 2, 3):

@@ -9,6 +9,7 @@ import pytest
 from scipy import stats
 
 import robustrel
+import robustrel.plugin
 from robustrel.errors import CapabilityError, ModelError
 
 ot = pytest.importorskip("openturns")
@@ -44,7 +45,7 @@ def _no_openturns(value) -> bool:
 
 
 def test_registered_under_the_openturns_plugin():
-    info = {i.name: i for i in robustrel.get_registry().info()}
+    info = {i.name: i for i in robustrel.plugin.get_registry().info()}
     for name in ALL:
         assert info[name].plugin == "openturns"
     assert info["openturns-sorm"].cls.method == "SORM"

@@ -13,7 +13,6 @@ from scipy import stats
 
 import robustrel
 from robustrel import (
-    Backend,
     BackendNotFoundError,
     DesignPoint,
     FunctionLimitState,
@@ -22,10 +21,10 @@ from robustrel import (
     ReliabilityProblem,
     ReliabilityResult,
     analyze,
-    hookimpl,
     normal,
 )
 from robustrel import registry as reg
+from robustrel.plugin import Backend, hookimpl
 
 pytestmark = pytest.mark.filterwarnings("ignore:The balance properties of Sobol:UserWarning")
 
@@ -268,4 +267,4 @@ def test_problem_counter_counts_points():
     prob.g_u(np.zeros((7, 2)))
     prob.gradient_u(np.zeros(2))
     assert prob.n_evaluations == 7 + 5
-    assert prob.counted().n_evaluations == 0
+    assert prob.fresh().n_evaluations == 0

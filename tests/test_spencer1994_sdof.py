@@ -104,7 +104,7 @@ def test_mean_is_not_in_failure_and_design_point_fails():
 
 def test_cli_json_records(tmp_path):
     out = tmp_path / "sdof.json"
-    proc = subprocess.run([sys.executable, "-m", "robustrel.cli", "reproduce", "spencer1994-sdof",
+    proc = subprocess.run([sys.executable, "-m", "robustrel._cli", "reproduce", "spencer1994-sdof",
                            "--json", str(out)], capture_output=True, text=True, check=True)
     assert "Table 4" in proc.stdout
     data = json.loads(out.read_text())
@@ -130,7 +130,7 @@ def test_figures_4_and_5_written(tmp_path):
 
 
 def test_monte_carlo_rms_medians_follow_the_nominal_ordering():
-    from robustrel.figures import monte_carlo_rms
+    from robustrel._figures import monte_carlo_rms
 
     med = {c: np.median(monte_carlo_rms(sp.sdof_loop(c), sp.sdof_space(), "x", n_samples=2000))
            for c in sp.SDOF_CONTROLLERS}

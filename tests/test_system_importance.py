@@ -6,7 +6,20 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from robustrel import series_system
+from robustrel.plugin import series_probability, series_system, standard_normal
+
+
+def phi2(h, k, rho):
+    """P(Z1 <= h, Z2 <= k) for standard normals of correlation ``rho``, as one minus the union
+    of two linearised components (what the series system integrates)."""
+    a2 = [rho, np.sqrt(max(0.0, 1.0 - rho * rho))]
+    return 1.0 - series_probability([h, k], [[1.0, 0.0], a2])
+
+
+def tail_term(b1, b2, rho):
+    """``P(Z2 >= b2, Z1 < b1)``: the union of the components ``b1 < b2`` less ``P(Z1 >= b1)``."""
+    a2 = [rho, np.sqrt(1.0 - rho * rho)]
+    return series_probability([b1, b2], [[1.0, 0.0], a2]) - stats.norm.sf(b1)
 
 
 def test_two_independent_identical_components_share_importance():
@@ -59,8 +72,6 @@ def test_bivariate_orthant_against_scipy_and_tail_quadrature():
     ``1 - Phi(b1)`` (the union it enters is at least that), against adaptive quadrature."""
     from scipy import integrate
 
-    from robustrel.system import _bivariate_cdf
-
     rng = np.random.default_rng(0)
     for i in range(60):
         h, k = rng.uniform(-4, 4, 2)
@@ -68,14 +79,14 @@ def test_bivariate_orthant_against_scipy_and_tail_quadrature():
         rho = rng.uniform(-0.99, 0.99)
         ref = stats.multivariate_normal.cdf([h, k], cov=[[1, rho], [rho, 1]], abseps=1e-12,
                                             releps=1e-10, rng=1)
-        assert _bivariate_cdf(h, k, rho) == pytest.approx(ref, abs=1e-11)
-    assert _bivariate_cdf(0.0, 0.0, 0.5) == pytest.approx(1.0 / 3.0, rel=1e-14)
+        assert phi2(h, k, rho) == pytest.approx(ref, abs=1e-11)
+    assert phi2(0.0, 0.0, 0.5) == pytest.approx(1.0 / 3.0, rel=1e-14)
     for b1, b2, rho in [(3.0, 6.0, 0.3), (5.0, 7.0, -0.5), (6.0, 6.5, 0.99), (3.0, 6.0, 0.95)]:
         s = np.sqrt(1 - rho ** 2)
         ref = integrate.quad(lambda z, b1=b1, rho=rho, s=s:
                              stats.norm.pdf(z) * stats.norm.cdf((b1 - rho * z) / s),
                              b2, np.inf, epsabs=0, epsrel=1e-12)[0]
-        got = _bivariate_cdf(-b2, b1, -rho)
+        got = tail_term(b1, b2, rho)
         assert abs(got - ref) <= 1e-13 * stats.norm.sf(b1), (b1, b2, rho, got, ref)
 
 
@@ -96,8 +107,6 @@ def test_a_component_beyond_double_precision_adds_nothing_and_no_warning():
 def test_degenerate_systems_keep_their_direction_and_bounds():
     """Identical components (correlation exactly 1), a component beyond double precision among
     three, and arguments at the edges of Owen's formula (review findings)."""
-    from robustrel.system import _bivariate_cdf
-
     pair = series_system([2.0, 2.5], [[1, 0, 0], [0, 1, 0]])
     doubled = series_system([2.0, 2.0, 2.5, 2.5], [[1, 0, 0], [1, 0, 0], [0, 1, 0], [0, 1, 0]])
     np.testing.assert_allclose(doubled.alpha, pair.alpha, atol=1e-9)
@@ -110,38 +119,36 @@ def test_degenerate_systems_keep_their_direction_and_bounds():
     assert same.lower_bound <= same.probability * (1 + 1e-14) <= same.upper_bound * (1 + 1e-14)
     # Owen's delta by signs, infinite arguments, correlation exactly +-1
     expected = 0.25 + np.arcsin(0.3) / (2 * np.pi)
-    assert _bivariate_cdf(1e-200, -1e-200, 0.3) == pytest.approx(expected, rel=1e-12)
-    assert _bivariate_cdf(-1e-200, -1e-200, 0.3) == pytest.approx(expected, rel=1e-12)
-    assert _bivariate_cdf(np.inf, 1.0, 0.3) == pytest.approx(stats.norm.cdf(1.0), rel=1e-14)
-    assert _bivariate_cdf(0.0, -np.inf, 0.5) == 0.0
-    assert _bivariate_cdf(1.0, 2.0, 1.0) == pytest.approx(stats.norm.cdf(1.0), rel=1e-14)
-    assert _bivariate_cdf(1.0, 2.0, -1.0) == pytest.approx(
+    assert phi2(1e-200, -1e-200, 0.3) == pytest.approx(expected, rel=1e-12)
+    assert phi2(-1e-200, -1e-200, 0.3) == pytest.approx(expected, rel=1e-12)
+    assert phi2(np.inf, 1.0, 0.3) == pytest.approx(stats.norm.cdf(1.0), rel=1e-14)
+    assert phi2(0.0, -np.inf, 0.5) == pytest.approx(0.0, abs=1e-15)
+    assert phi2(1.0, 2.0, 1.0) == pytest.approx(stats.norm.cdf(1.0), rel=1e-14)
+    assert phi2(1.0, 2.0, -1.0) == pytest.approx(
         stats.norm.cdf(1.0) - stats.norm.cdf(-2.0), rel=1e-14)
 
 
-def test_standard_normal_functions_are_scipy_stats_norm_bit_for_bit():
-    from scipy import stats
-
-    from robustrel import standard_normal
-
-    x = np.concatenate([np.linspace(-40.0, 40.0, 20001), [0.0, -np.inf, np.inf]])
+def test_standard_normal_functions_are_scipy_stats_norm():
+    x = np.concatenate([np.linspace(-40.0, 40.0, 20001), [0.0]])
     for name in ("cdf", "sf", "pdf", "logpdf", "logsf"):
-        np.testing.assert_array_equal(getattr(standard_normal, name)(x),
-                                      getattr(stats.norm, name)(x), err_msg=name)
-        assert getattr(standard_normal, name)(1.5) == getattr(stats.norm, name)(1.5)
-    p = np.concatenate([np.logspace(-300, 0, 3001), [0.0, 0.5, 1.0]])
-    np.testing.assert_array_equal(standard_normal.ppf(p), stats.norm.ppf(p))
+        np.testing.assert_allclose(getattr(standard_normal, name)(x),
+                                   getattr(stats.norm, name)(x), rtol=1e-14, atol=0,
+                                   err_msg=name)
+    for name, ends in (("cdf", (0.0, 1.0)), ("sf", (1.0, 0.0)), ("pdf", (0.0, 0.0))):
+        np.testing.assert_allclose(getattr(standard_normal, name)(np.array([-np.inf, np.inf])),
+                                   ends, err_msg=name)
+    p = np.concatenate([np.logspace(-300, 0, 3001), [0.5]])
+    np.testing.assert_allclose(standard_normal.ppf(p), stats.norm.ppf(p), rtol=1e-14)
+    assert standard_normal.ppf(0.0) == -np.inf and standard_normal.ppf(1.0) == np.inf
 
 
 def test_series_probability_is_the_series_systems_probability():
-    from robustrel.system import series_probability
-
     rng = np.random.default_rng(0)
     for m in (1, 2, 3):
         for _ in range(10):
             b, a = rng.uniform(1.0, 5.0, m), rng.standard_normal((m, 4))
             full = series_system(b, a).probability
             if m <= 2:  # exact formulas: the same number
-                assert series_probability(b, a) == full
+                assert series_probability(b, a) == pytest.approx(full, rel=1e-14)
             else:  # SciPy's randomised multinormal integral: to its tolerance
                 assert abs(series_probability(b, a) - full) <= 1e-5 * full

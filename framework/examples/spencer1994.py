@@ -16,14 +16,16 @@ from typing import Any
 
 import numpy as np
 
-from ..closed_loop import ClosedLoop
-from ..controllers import Controller, LTIController, StaticGain
-from ..delay import Delay
+from .._closed_loop import ClosedLoop
+from .._controllers import Controller, LTIController, StaticGain
+from .._delay import Delay
+from .._limit_states import LimitState
+from .._parameters import ParameterSpace, deterministic, normal
+from .._problem import ReliabilityProblem
+from .._rms_limit_states import RMSControl, RMSResponse
+from .._stability import Stability
+from .._structures import ShearBuilding
 from ..errors import ModelError
-from ..limit_states import LimitState, RMSControl, RMSResponse, Stability
-from ..parameters import ParameterSpace, deterministic, normal
-from ..problem import ReliabilityProblem
-from ..structures import ShearBuilding
 
 __all__ = [
     "SDOF_CONTROLLERS",
@@ -121,7 +123,7 @@ def sdof_problem(controller: str, limit_state: str, *, pade_order: int = 3,
 
 def sdof_nominal_rms(controller: str) -> dict[str, float]:
     """Table 3 quantities at the mean parameters: sigma_x, sigma_xdot, sigma_u and J."""
-    from ..response import rms
+    from .._response import rms
 
     space = sdof_space()
     means = dict(zip(space.names, space.means, strict=True))

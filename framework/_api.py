@@ -5,9 +5,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from .problem import ReliabilityProblem
+from ._problem import ReliabilityProblem
+from ._results import ReliabilityResult
 from .registry import get_registry
-from .results import ReliabilityResult
 
 __all__ = ["analyze", "backends"]
 

@@ -11,10 +11,10 @@ from typing import Any
 
 import numpy as np
 
-from .closed_loop import ClosedLoop
+from ._closed_loop import ClosedLoop
+from ._parameters import ParameterSpace
+from ._response import rms
 from .errors import ModelError
-from .parameters import ParameterSpace
-from .response import rms
 
 __all__ = ["monte_carlo_rms", "plot_cdfs"]
 

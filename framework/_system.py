@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from scipy import special, stats
 
-from . import standard_normal
+from . import _standard_normal as standard_normal
 from .errors import AnalysisError
 
 __all__ = ["SeriesSystem", "series_probability", "series_system"]

@@ -13,8 +13,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ._blocks import stack_columns
 from .errors import ModelError
-from .linalg import stack_columns
 
 __all__ = ["PlantBatch", "ShearBuilding", "Structure"]
 

@@ -2,8 +2,12 @@
 
 Back-ends see only this object.  ``g_u`` maps standard normal points to component values;
 ``gradient_u`` returns component values and their Jacobian.  Every point at which the limit
-state is evaluated is counted (a finite-difference gradient counts as the points it needs), and
-:meth:`ReliabilityProblem.counted` gives a fresh counter for one analysis.
+state is evaluated is counted (a finite-difference gradient counts as the points it needs).
+
+The problem is a value (its space, limit state and name); each problem object also carries a
+counter and the limit state's evaluator, the memory of what was learned while evaluating it.
+:meth:`ReliabilityProblem.fresh` gives the same problem with a counter and a memory of its own:
+what one analysis owns, so that analyses of one problem can run side by side.
 """
 
 from __future__ import annotations
@@ -13,24 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from ._limit_states import EvaluationCounter, LimitState, LimitStateEvaluator
+from ._parameters import ParameterSpace
 from .errors import ModelError
-from .limit_states import LimitState
-from .parameters import ParameterSpace
 
-__all__ = ["EvaluationCounter", "ReliabilityProblem"]
-
-
-@dataclass
-class EvaluationCounter:
-    """Mutable tally of limit-state points evaluated."""
-
-    n: int = 0
-    calls: int = 0
-
-    def add(self, n: int) -> None:
-        """Record one call that evaluated ``n`` points."""
-        self.n += int(n)
-        self.calls += 1
+__all__ = ["ReliabilityProblem"]
 
 
 @dataclass(frozen=True)
@@ -51,11 +42,11 @@ class ReliabilityProblem:
     name: str = ""
     counter: EvaluationCounter = field(default_factory=EvaluationCounter, compare=False,
                                        repr=False)
-    #: (the limit state's parameter names, the column of each random parameter among them,
-    #: its standard deviation or 0 where it is not read): the u-space map of independent
-    #: normal marginals, worked out at its first use
-    _u_columns: tuple[tuple[str, ...], np.ndarray, np.ndarray] | None = field(
-        default=None, init=False, compare=False, repr=False)
+    #: The limit state's evaluator for this problem object (set in __post_init__).
+    evaluator: LimitStateEvaluator = field(init=False, compare=False, repr=False)
+    #: Positions in the space of the random parameters the limit state reads, and their
+    #: positions among the limit state's parameters (set in __post_init__).
+    _read: tuple[np.ndarray, np.ndarray] = field(init=False, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.space, ParameterSpace):
@@ -64,23 +55,32 @@ class ReliabilityProblem:
             raise ModelError(
                 f"limit_state must be a LimitState, got {type(self.limit_state).__name__}"
             )
-        missing = [n for n in self.limit_state.parameter_names if n not in self.space.names]
+        read = self.limit_state.parameter_names
+        missing = [n for n in read if n not in self.space.names]
         if missing:
             raise ModelError(
                 f"the limit state reads parameters {missing} that the ParameterSpace lacks; add "
                 "them (deterministic(value) for fixed ones)"
             )
-        self.limit_state.prepare(dict(zip(self.space.names, self.space.means, strict=True)))
+        random = set(self.space.random_names)
+        in_space = [self.space.names.index(n) for n in read if n in random]
+        in_ls = [i for i, n in enumerate(read) if n in random]
+        object.__setattr__(self, "_read", (np.array(in_space, dtype=int),
+                                           np.array(in_ls, dtype=int)))
+        self.limit_state.check(self.nominal)
+        object.__setattr__(self, "evaluator",
+                           self.limit_state.evaluator(self.nominal, self.counter))
+
+    @property
+    def nominal(self) -> dict[str, float]:
+        """The mean of every parameter, by name."""
+        return dict(zip(self.space.names, self.space.means.tolist(), strict=True))
 
     # ------------------------------------------------------------------ bookkeeping
-    def counted(self) -> ReliabilityProblem:
-        """The same problem with a fresh evaluation counter."""
-        new = object.__new__(ReliabilityProblem)
-        for k, v in (("space", self.space), ("limit_state", self.limit_state),
-                     ("name", self.name), ("counter", EvaluationCounter()),
-                     ("_u_columns", self._u_columns)):
-            object.__setattr__(new, k, v)
-        return new
+    def fresh(self) -> ReliabilityProblem:
+        """The same problem with a counter and a limit-state memory of its own (what one
+        analysis owns; :meth:`Backend.analyze` runs every analysis on one)."""
+        return ReliabilityProblem(self.space, self.limit_state, self.name)
 
     def nested(self) -> ReliabilityProblem | None:
         """The problem of the limit state's nested failure modes, counted with this one."""
@@ -103,27 +103,24 @@ class ReliabilityProblem:
     @property
     def n_components(self) -> int:
         """Number of series components."""
-        return self.limit_state.n_components
+        return len(self.component_labels)
 
     @property
     def component_labels(self) -> tuple[str, ...]:
         """Labels of the components."""
-        return self.limit_state.component_labels
+        return self.evaluator.component_labels
 
     # ------------------------------------------------------------------ evaluation
     def g_x(self, x: Any) -> np.ndarray:
         """Component values (N, n_components) at physical points (N, n_parameters)."""
-        return self._call(self.limit_state.evaluate, x)
+        return self._call(self.evaluator.evaluate, x)
 
     def _call(self, fn: Any, x: Any) -> np.ndarray:
         x = np.atleast_2d(np.asarray(x, dtype=float))
-        ls = self.limit_state
-        ls.extra_evaluations = 0
         out = np.asarray(fn(self.space.as_mapping(x)), dtype=float)
-        self.counter.add(x.shape[0] + ls.extra_evaluations)
-        ls.extra_evaluations = 0
+        self.counter.add(x.shape[0])
         if np.isnan(out).any():
-            raise ModelError(f"limit state {ls.name!r} produced NaN")
+            raise ModelError(f"limit state {self.limit_state.name!r} produced NaN")
         return out
 
     def g_u(self, u: Any) -> np.ndarray:
@@ -132,7 +129,7 @@ class ReliabilityProblem:
 
     def system_g_x(self, x: Any) -> np.ndarray:
         """Series-system value ``min_j g_j`` (N,) at physical points (N, n_parameters)."""
-        return self._call(self.limit_state.evaluate_system, x)
+        return self._call(self.evaluator.evaluate_system, x)
 
     def system_g_u(self, u: Any) -> np.ndarray:
         """Series-system value ``min_j g_j`` (N,) at standard normal points."""
@@ -148,21 +145,18 @@ class ReliabilityProblem:
 
         A value with its exact gradient counts as one evaluation per point.
         """
-        return self._gradient_call(self.limit_state.gradient, u)
+        return self._gradient_call(self.evaluator.gradient, u)
 
     def _gradient_call(self, fn: Any, u: Any) -> tuple[np.ndarray, np.ndarray]:
         """``fn`` (a limit state's gradient method) at points u, counted, NaN-checked, with its
         derivatives mapped to u-space."""
         u = np.atleast_2d(np.asarray(u, dtype=float))
         x = self.space.to_physical(u)
-        ls = self.limit_state
-        ls.extra_evaluations = 0
         g, G = fn(self.space.as_mapping(x))
-        self.counter.add(len(u) + ls.extra_evaluations)
-        ls.extra_evaluations = 0
+        self.counter.add(len(u))
         if np.isnan(g).any() or np.isnan(G).any():
-            raise ModelError(f"limit state {ls.name!r} produced NaN")
-        return g, self._to_u(G, u, x)
+            raise ModelError(f"limit state {self.limit_state.name!r} produced NaN")
+        return g, self._to_u(np.asarray(G, dtype=float), u, x)
 
     @property
     def has_untracked_gradient(self) -> bool:
@@ -173,30 +167,16 @@ class ReliabilityProblem:
         """Values (K,) and u-space Jacobian (K, n_random) of the limit state's untracked
         functions at one point (:meth:`LimitState.untracked_gradient`), counted as one
         evaluation."""
-        g, J = self._gradient_call(self.limit_state.untracked_gradient,
+        g, J = self._gradient_call(self.evaluator.untracked_gradient,
                                    np.asarray(u, dtype=float).reshape(1, -1))
         return g[0], J[0]
 
-    def _to_u(self, G: Any, u: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """Derivatives (N, m, len(parameter_names)) in physical parameters to u-space."""
-        space = self.space
-        if space._normal_parts is not None and space._cholesky is None:
-            # independent normal marginals: d x_i / d u_i is the standard deviation
-            read = self.limit_state.parameter_names
-            if self._u_columns is None or self._u_columns[0] != read:
-                cols = [read.index(n) if n in read else -1 for n in space.random_names]
-                object.__setattr__(self, "_u_columns", (
-                    read, np.array([max(c, 0) for c in cols]),
-                    np.where(np.array(cols) >= 0, space._normal_parts[:, 1], 0.0)))
-            _, cols_u, scale_u = self._u_columns
-            out = G[:, :, cols_u] * scale_u
-            if not scale_u.all():  # a random parameter it does not read: 0 (even if inf is read)
-                out[:, :, scale_u == 0] = 0.0
-            return out
-        names = self.space.names
-        Gx = np.zeros((*G.shape[:2], self.space.n_parameters))
-        Gx[:, :, [names.index(n) for n in self.limit_state.parameter_names]] = G
-        return Gx @ self.space.jacobian_x_u(u, x)
+    def _to_u(self, G: np.ndarray, u: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Derivatives (N, m, len(parameter_names)) in physical parameters to u-space (only
+        the random parameters read contribute)."""
+        in_space, in_ls = self._read
+        dxdu = self.space.jacobian_x_u(u, x)[:, in_space, :]  # (N or 1, read random, n_random)
+        return G[:, :, in_ls] @ dxdu
 
     def gradient_u(self, u: Any, *, step: float = 1e-5,
                    components: Any = None) -> tuple[np.ndarray, np.ndarray]:
@@ -235,12 +215,9 @@ class ReliabilityProblem:
         evaluation when the limit state analyses the point; see
         :meth:`LimitState.describe`)."""
         x = self.space.to_physical(np.asarray(u, dtype=float).reshape(1, -1))
-        ls = self.limit_state
-        ls.extra_evaluations = 0
-        info = dict(ls.describe(self.space.as_mapping(x), component))
+        info = dict(self.evaluator.describe(self.space.as_mapping(x), component))
         if info:
-            self.counter.add(1 + ls.extra_evaluations)
-        ls.extra_evaluations = 0
+            self.counter.add(1)
         return info
 
     def is_physical(self, u: Any) -> tuple[np.ndarray, list[str]]:

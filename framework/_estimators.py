@@ -12,7 +12,7 @@ import math
 import numpy as np
 from scipy import stats
 
-from . import standard_normal
+from . import _standard_normal as standard_normal
 from .errors import ModelError
 
 __all__ = ["beta_from_probability", "check_sampling_budget", "clopper_pearson", "empirical_cdf"]

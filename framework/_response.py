@@ -12,9 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from .closed_loop import ClosedLoop, ClosedLoopBatch
+from ._blocks import map_chunks
+from ._closed_loop import ClosedLoop, ClosedLoopBatch
+from ._lyapunov import output_variance_batch, solve_lyapunov_batch
 from .errors import ModelError
-from .linalg import map_chunks, output_variance_batch, solve_lyapunov_batch
 
 __all__ = ["check_spectral_density", "rms", "stationary_covariance"]
 

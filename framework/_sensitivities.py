@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from .linalg import balanced_eigenvectors, solve_lyapunov_batch, stack_columns
+from ._blocks import stack_columns
+from ._lyapunov import balanced_eigenvectors, solve_lyapunov_batch
 
 __all__ = ["eigenvalue_derivatives", "matrix_derivatives", "matrix_derivatives_x",
            "modal_variance_gradient", "rms_variance_derivatives"]
@@ -193,7 +194,7 @@ def modal_variance_gradient(lam: np.ndarray, V: np.ndarray, Q: np.ndarray, c: np
     ``d var / d p = tr(L dQ) + 2 tr(L dA X) + 2 c X dc^T`` (see
     :func:`rms_variance_derivatives`, the Lyapunov route that this one short-cuts).  The work
     is done in the coordinates balanced by ``scaling`` (a diagonal similarity ``D``, as in
-    :func:`~robustrel.linalg.solve_lyapunov_batch`), where the eigenvector matrices of badly
+    :func:`~robustrel._lyapunov.solve_lyapunov_batch`), where the eigenvector matrices of badly
     scaled loops are well conditioned.
 
     Parameters

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .controllers import Controller
-from .delay import Delay
+from ._controllers import Controller
+from ._delay import Delay
+from ._structures import Structure
 from .errors import ModelError
-from .structures import Structure
 
 __all__ = ["ClosedLoop", "ClosedLoopBatch"]
 
@@ -92,7 +92,9 @@ class ClosedLoop:
                              "actuator")
         self._structure, self._controller, self._delay = structure, controller, delay
         self._real = real
-        self._gains_cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        # the delay's feedthrough is the same for every delay: Dq Dk and Dq Ck once
+        Dq = delay.feedthrough if delay is not None else np.eye(structure.n_inputs)
+        self._delayed_gains = (Dq @ real.D, Dq @ real.C)
         # fixed with the parts (read on every evaluation)
         extra = (delay.parameter,) if delay is not None else ()
         self._parameter_names = (*structure.parameter_names, *extra)
@@ -149,19 +151,6 @@ class ClosedLoop:
             ok = ok & (tau > 0)
         return ok, why
 
-    def _delayed_gains(self, Dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``Dq Dk`` and ``Dq Ck`` for the delay's feedthrough ``Dq``: worked out once when
-        ``Dq`` is the same for every sample (a Pade block's is), otherwise for this batch."""
-        _, _, Ck, Dk = self._real
-        if Dq.ndim == 2:
-            cached = self._gains_cache
-            if cached is not None and cached[0] is Dq:
-                return cached[1], cached[2]
-            DqDk, DqCk = Dq @ Dk, Dq @ Ck
-            self._gains_cache = (Dq, DqDk, DqCk)
-            return DqDk, DqCk
-        return Dq @ Dk, Dq @ Ck
-
     def assemble(self, p: Mapping[str, np.ndarray]) -> ClosedLoopBatch:
         """Closed-loop matrices for a batch of parameters (name -> (N,) arrays)."""
         plant = self.structure.matrices(p)
@@ -174,15 +163,14 @@ class ClosedLoop:
             if self.delay.parameter not in p:
                 raise ModelError(f"the delay needs parameter {self.delay.parameter!r}")
             d = self.delay.realize(p[self.delay.parameter])
-            Aq, Bq, Cq, Dq = d.A, d.B, d.C, d.D
+            Aq, Bq, Cq = d.A, d.B, d.C  # (its feedthrough is in _delayed_gains)
         else:
-            Aq, Bq = np.zeros((N, 0, 0)), np.zeros((N, 0, r))
-            Cq, Dq = np.zeros((r, 0)), np.eye(r)
+            Aq, Bq, Cq = np.zeros((N, 0, 0)), np.zeros((N, 0, r)), np.zeros((r, 0))
         nq = Aq.shape[1]
         ncl = n + nq + nk
         sz, sq, sk = slice(0, n), slice(n, n + nq), slice(n + nq, ncl)
         # u = L^{-1} (Dq Dk Cy z + Cq q + Dq Ck xk),  L = I - Dq Dk Dy
-        DqDk, DqCk = self._delayed_gains(Dq)
+        DqDk, DqCk = self._delayed_gains
         rhs = np.zeros((N, r, ncl))
         rhs[:, :, sz] = DqDk @ Cy
         rhs[:, :, sq] = Cq

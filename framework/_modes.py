@@ -1,141 +1,14 @@
-"""Batched linear algebra on stacked ``(N, n, n)`` arrays: Lyapunov solves and tracked eigenvalues.
-
-NumPy batches eigen-decompositions but SciPy's Lyapunov solver takes one matrix at a time, so the
-batched stationary Lyapunov solve is written here (diagonalisation, with SciPy's Bartels-Stewart
-solver as the per-sample fallback where the eigenvectors are ill-conditioned).
-"""
+"""Closed-loop modes followed by eigenvalue continuation (:class:`ModeTracker`)."""
 
 from __future__ import annotations
 
 import functools
-import os
-from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
-from typing import Any
+from collections.abc import Callable, Mapping
 
 import numpy as np
-import scipy.linalg
-from scipy.linalg import lapack
 
-__all__ = [
-    "ModeTracker",
-    "balanced_eigenvectors",
-    "eig_stack",
-    "eigenvalues_one",
-    "map_chunks",
-    "output_variance_batch",
-    "solve_lyapunov_batch",
-    "stack_columns",
-    "threads",
-]
+__all__ = ["ModeTracker"]
 
-
-def threads() -> int:
-    """Worker threads of the batched kernels: ``ROBUSTREL_THREADS`` if set, else the CPUs.
-
-    LAPACK and NumPy's loops release the GIL, so blocks of a stack run in parallel; results
-    do not depend on the number (each sample is computed the same way in any block).
-    """
-    env = os.environ.get("ROBUSTREL_THREADS", "")
-    try:
-        n = int(env) if env else (os.cpu_count() or 1)
-    except ValueError:
-        n = 1
-    return max(1, n)
-
-
-#: (workers, process id, pool): a forked child gets a pool of its own (its copy of the parent's
-#: has no threads behind it).
-_POOL: tuple[int, int, ThreadPoolExecutor] | None = None
-
-
-def map_chunks(fn: Callable[..., np.ndarray], *arrays: np.ndarray,
-               chunk: int = 1024) -> np.ndarray:
-    """``fn(*blocks)`` over blocks of ``chunk`` samples of the stacked ``arrays`` (same first
-    axis), on :func:`threads` threads, concatenated in order.  Blocks keep temporaries in
-    cache; small stacks run in the calling thread."""
-    global _POOL
-    n = len(arrays[0])
-    if n <= chunk:
-        return fn(*arrays)
-    starts = range(0, n, chunk)
-    workers = threads()
-    if workers == 1:
-        parts = [fn(*(a[i:i + chunk] for a in arrays)) for i in starts]
-    else:
-        if _POOL is None or _POOL[0] != workers or _POOL[1] != os.getpid():
-            _POOL = (workers, os.getpid(),
-                     ThreadPoolExecutor(max_workers=workers, thread_name_prefix="robustrel"))
-        parts = list(_POOL[2].map(lambda i: fn(*(a[i:i + chunk] for a in arrays)), starts))
-    return np.concatenate(parts)
-
-#: The diagonalisation error grows like eps * cond(V)**2: above this the sample goes to SciPy.
-_COND_LIMIT = 1e4
-
-
-def balanced_eigenvectors(V: np.ndarray, d: np.ndarray
-                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Eigenvector matrices (N, n, n) in the coordinates balanced by the diagonal similarity
-    ``d`` (n,), columns normalised, with their inverses and whether each is conditioned well
-    enough for modal formulas (1-norm condition number below ``_COND_LIMIT``, from the inverse
-    needed anyway: an SVD would cost more)."""
-    Vb = V / d[None, :, None]
-    # the column norms as np.linalg.norm(Vb, axis=1, keepdims=True) computes them (the same
-    # bits), without its argument handling
-    Vb = Vb / np.sqrt(np.add.reduce((Vb.conj() * Vb).real, axis=1, keepdims=True))
-    with np.errstate(all="ignore"):
-        Vi = np.linalg.inv(Vb)
-        cond = np.abs(Vb).sum(axis=1).max(axis=1) * np.abs(Vi).sum(axis=1).max(axis=1)
-    return Vb, Vi, np.isfinite(cond) & (cond < _COND_LIMIT)
-
-
-def solve_lyapunov_batch(A: np.ndarray, Q: np.ndarray,
-                         eig: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
-    """Solve ``A X + X A^T + Q = 0`` for each matrix of a stack.
-
-    Parameters
-    ----------
-    A : ndarray, shape (N, n, n)
-        Stable (Hurwitz) state matrices.
-    Q : ndarray, shape (N, n, n) or (n, n)
-        Symmetric right-hand sides.
-    eig : (eigenvalues (N, n), eigenvectors (N, n, n)), optional
-        ``np.linalg.eig(A)`` when the caller already has it.
-
-    Returns
-    -------
-    X : ndarray, shape (N, n, n)
-        Symmetric solutions.  Samples whose eigenvector matrix is ill-conditioned (near-defective
-        A) are solved one at a time with :func:`scipy.linalg.solve_continuous_lyapunov`.
-    """
-    A = np.asarray(A, dtype=float)
-    Q = np.broadcast_to(np.asarray(Q, dtype=float), A.shape)
-    lam, V = np.linalg.eig(A) if eig is None else eig
-    # one diagonal similarity, from balancing the batch's mean matrix, conditions the
-    # eigenvectors of badly scaled loops (companion-form compensators) for every sample
-    _, T = scipy.linalg.matrix_balance(A.mean(axis=0), permute=False, separate=True)
-    d = T[0]
-    V, Vi, good = balanced_eigenvectors(V, d)
-    Qb = Q / d[None, :, None] / d[None, None, :]
-    X = np.empty_like(A)
-    if good.any():
-        Vg, Vig = V[good], Vi[good]
-        Qt = Vig @ Qb[good] @ np.conj(np.swapaxes(Vig, 1, 2))
-        denom = lam[good][:, :, None] + np.conj(lam[good][:, None, :])
-        Xt = -Qt / denom
-        Xg = (Vg @ Xt @ np.conj(np.swapaxes(Vg, 1, 2))).real * d[None, :, None] * d[None, None, :]
-        X[good] = 0.5 * (Xg + np.swapaxes(Xg, 1, 2))
-    for i in np.flatnonzero(~good):
-        X[i] = scipy.linalg.solve_continuous_lyapunov(A[i], -Q[i])
-    return X
-
-
-#: Largest accepted ratio of the summed magnitudes of the modal terms to the variance they add
-#: up to (the rounding error of the sum is about eps times it): above it the sample goes to the
-#: full Lyapunov solve.
-_CANCELLATION_LIMIT = 1e6
-#: Samples per block of the batched kernels.
-_CHUNK = 1024
 #: One continuation path of loops up to this many states assembles the matrices of the tries
 #: that may follow a try (its halvings, and the doublings of its acceptance) together with it:
 #: at this size an assembly costs its per-call overhead, whatever the number of matrices.
@@ -162,150 +35,6 @@ def _identity(n: int) -> np.ndarray:
     """The boolean identity (n, n), read only."""
     out = np.eye(n, dtype=bool)
     out.setflags(write=False)
-    return out
-
-
-#: Largest matrix whose eigenvalues :func:`eigenvalues_one` and :func:`eig_stack` take from
-#: LAPACK directly: NumPy's per-call cost matters only below about this size.
-_DIRECT_LAPACK_MAX = 32
-
-
-@functools.cache
-def _geev_lwork(n: int, vectors: bool) -> int:
-    """The optimal ``dgeev`` workspace for n x n (what NumPy asks LAPACK for, so the blocked
-    reductions round as NumPy's do; SciPy's default, the minimal one, rounds differently and
-    is several times slower on large matrices)."""
-    work, info = lapack.dgeev_lwork(n, compute_vl=0, compute_vr=int(vectors))
-    return max(int(np.real(work)), 1) if info == 0 else max(1, (4 if vectors else 3) * n)
-
-
-def eigenvalues_one(A: np.ndarray) -> np.ndarray:
-    """The eigenvalues (n,) of one real square matrix, as a complex array.
-
-    Up to ``_DIRECT_LAPACK_MAX`` rows, LAPACK's ``dgeev`` called directly with the workspace
-    NumPy asks for: the routine ``np.linalg.eigvals`` calls, with the same values bit for bit
-    (and the same order), without its per-call checks and conversions, which cost more than
-    the solve itself at the sizes of a continuation step (21 against 14 us at n = 10).  Larger
-    matrices, a matrix that is not finite, or a LAPACK failure go to ``np.linalg.eigvals``
-    (which raises its usual error).
-    """
-    n = A.shape[0]
-    if n <= _DIRECT_LAPACK_MAX and np.isfinite(A).all():
-        wr, wi, _, _, info = lapack.dgeev(A, compute_vl=0, compute_vr=0,
-                                          lwork=_geev_lwork(n, False))
-        if info == 0:
-            return wr + 1j * wi
-    return np.linalg.eigvals(A).astype(complex, copy=False)
-
-
-def eig_stack(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``np.linalg.eig`` of a stack (N, n, n) of real matrices: eigenvalues (N, n) and unit
-    eigenvectors (N, n, n), complex.
-
-    A stack of one small matrix (a design-point search's point; up to ``_DIRECT_LAPACK_MAX``
-    rows) goes to LAPACK's ``dgeev`` directly, with NumPy's workspace, and its real
-    eigenvector pairs are put together as NumPy does (``v = vr_j +- i vr_(j+1)``): the same
-    values bit for bit, without NumPy's per-call checks and conversions (a third of the solve
-    at n = 10).  Anything else, a matrix that is not finite, or a LAPACK failure goes to
-    ``np.linalg.eig`` (which raises its usual error).
-    """
-    n = A.shape[-1]
-    if A.shape[0] == 1 and n <= _DIRECT_LAPACK_MAX and np.isfinite(A).all():
-        wr, wi, _, vr, info = lapack.dgeev(A[0], compute_vl=0, lwork=_geev_lwork(n, True))
-        if info == 0:
-            V = vr.astype(complex, order="C")  # NumPy's layout: later products sum in its order
-            pair = np.flatnonzero(wi > 0)  # the first of each conjugate pair
-            if pair.size:
-                V[:, pair] += 1j * vr[:, pair + 1]
-                V[:, pair + 1] = np.conj(V[:, pair])
-            return (wr + 1j * wi)[None], V[None]
-    lam, V = np.linalg.eig(A)
-    return lam.astype(complex, copy=False), V.astype(complex, copy=False)
-
-
-def stack_columns(p: Mapping[str, Any], keys: Sequence[str]) -> np.ndarray:
-    """The values ``p[k]`` of ``keys`` ((N,) arrays, or scalars and (1,) arrays, which
-    broadcast) as the columns of one (N, len(keys)) float array: how a batch of parameter
-    vectors is held for stacked arithmetic (a column at a time: ``np.column_stack`` costs
-    several times more on the small batches of a search)."""
-    cols = [np.asarray(p[k], dtype=float) for k in keys]
-    out = np.empty((max(c.size for c in cols), len(cols)))
-    for i, c in enumerate(cols):
-        out[:, i] = c
-    return out
-
-
-def output_variance_batch(A: np.ndarray, E: np.ndarray, S: np.ndarray,
-                          C: np.ndarray) -> np.ndarray:
-    """Stationary variances of outputs ``y = C z`` of ``dz = A z dt + E dw`` (white noise of
-    two-sided spectral density ``S``), for each system of a stack, without forming the
-    covariance.
-
-    With ``A = V diag(lambda) V^-1``, ``B = V^-1 E`` and ``W = C V`` the covariance
-    ``X`` of ``A X + X A^T + 2 pi E S E^T = 0`` gives ``C X C^T`` with entries
-    ``-2 pi sum_ij W_ki (B S B^H)_ij conj(W_kj) / (lambda_i + conj(lambda_j))`` (the modal
-    H2 formula), which costs one eigendecomposition and one solve per system instead of the
-    Lyapunov solve's inverse and four products.  Where the modal terms cancel to fewer than
-    ten significant digits (near-defective A), the sample goes to
-    :func:`solve_lyapunov_batch` instead.  Written here: no library batches either.
-
-    Parameters
-    ----------
-    A : (N, n, n) state matrices; E : (N, n, l) noise inputs; S : (l, l) spectral density;
-    C : (N, m, n) output rows.
-
-    Returns
-    -------
-    var : (N, m) variances; ``inf`` where A is not finite or not Hurwitz.
-    """
-    A = np.asarray(A, dtype=float)
-    if len(A) > _CHUNK:  # blocks keep the complex temporaries in cache (5x faster at 1e5)
-        return map_chunks(lambda a, e, c: output_variance_batch(a, e, S, c), A, E, C,
-                          chunk=_CHUNK)
-    N = A.shape[0]
-    m = C.shape[1]
-    out = np.full((N, m), np.inf)
-    finite = np.flatnonzero(np.isfinite(A).all(axis=(1, 2)))
-    if not finite.size:
-        return out
-    Af = A[finite] if finite.size < N else A
-    lam, V = np.linalg.eig(Af)
-    stable = lam.real.max(axis=1) < 0
-    if not stable.any():
-        return out
-    # the diagonal similarity that balances the batch's mean matrix conditions the eigenvector
-    # matrices of badly scaled loops (it cancels from the result in exact arithmetic); every
-    # finite sample is carried along (no copies) and the unstable ones are dropped at the end
-    _, T = scipy.linalg.matrix_balance(Af[stable].mean(axis=0), permute=False, separate=True)
-    d = T[0]
-    # (the columns need no normalising: each term pairs a column of V with the same row of
-    # V^-1, so their scales cancel, and the solve's pivoting does not depend on them)
-    Vb = V / d[None, :, None]
-    Ef = E[finite] if finite.size < N else E
-    Cf = C[finite] if finite.size < N else C
-    with np.errstate(all="ignore"):
-        B = np.linalg.solve(Vb, (Ef / d[None, :, None]).astype(complex))  # (k, n, l)
-        W = (Cf * d[None, None, :]) @ Vb  # (k, m, n)
-        M = 1.0 / (lam[:, :, None] + np.conj(lam[:, None, :]))  # (k, n, n)
-        if B.shape[2] == 1:  # one disturbance: B S B^H is an outer product, so with
-            z = W * (np.sqrt(S[0, 0]) * B[:, None, :, 0])  # z_ki = W_ki B_i sqrt(S)
-            var = -2.0 * np.pi * np.einsum("bki,bij,bkj->bk", z, M, np.conj(z)).real
-            az = np.abs(z)
-            size = 2.0 * np.pi * np.einsum("bki,bij,bkj->bk", az, np.abs(M), az)
-        else:
-            G = (B @ S @ np.conj(np.swapaxes(B, 1, 2))) * M
-            var = -2.0 * np.pi * np.einsum("bki,bij,bkj->bk", W, G, np.conj(W)).real
-            aW = np.abs(W)
-            size = 2.0 * np.pi * np.einsum("bki,bij,bkj->bk", aW, np.abs(G), aW)
-        good = (stable & np.isfinite(var).all(axis=1) & np.isfinite(size).all(axis=1)
-                & (size <= _CANCELLATION_LIMIT * np.maximum(np.abs(var), 1e-300)).all(axis=1))
-    idx = finite
-    out[idx[good]] = np.maximum(var[good], 0.0)
-    rest = idx[stable & ~good]
-    if rest.size:
-        Q = 2.0 * np.pi * E[rest] @ S @ np.swapaxes(E[rest], 1, 2)
-        X = solve_lyapunov_batch(A[rest], Q)
-        out[rest] = np.maximum(np.einsum("bkj,bjl,bkl->bk", C[rest], X, C[rest]), 0.0)
     return out
 
 
@@ -542,7 +271,7 @@ class ModeTracker:
         n_solves : int, eigenvalue problems solved.
         forced : (N,) bool, paths on which a step was accepted only because the halvings ran
             out (two clusters came too close to tell apart): their labels may be swapped
-            (:class:`~robustrel.limit_states.Stability` starts later paths from such a point
+            (:class:`~robustrel._stability.Stability` starts later paths from such a point
             only when it is close by).
         """
         lam_prev, lab_prev = np.array(start[0], dtype=complex), np.array(start[1])
@@ -664,7 +393,7 @@ class ModeTracker:
                           else [t_try])
                     ahead.update(zip(ts, matrices_at(np.zeros(len(ts), dtype=int),
                                                      np.array(ts)), strict=True))
-                lam = eigenvalues_one(ahead[t_try])
+                lam = np.linalg.eigvals(ahead[t_try])
                 solves += 1
             dt = t_try - t_prev
             labels, src, ratio = self._match_one(lab_prev, sep, lam, lam_prev + vel * dt)

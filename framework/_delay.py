@@ -60,6 +60,11 @@ class Delay:
         """Number of Pade states (= order)."""
         return self.order
 
+    @property
+    def feedthrough(self) -> np.ndarray:
+        """The Pade block's feedthrough ``D`` (1, 1), the same for every delay."""
+        return self._D1
+
     def realize(self, tau: np.ndarray) -> DelayBatch:
         """Pade block for a batch of delays (seconds), shape (N,)."""
         tau = np.asarray(tau, dtype=float)

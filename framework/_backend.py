@@ -1,7 +1,7 @@
 """The back-end base class: the one seam between the core and every uncertainty propagator.
 
-A back-end receives a :class:`~robustrel.problem.ReliabilityProblem` and returns a
-:class:`~robustrel.results.ReliabilityResult`.  Subclasses implement ``_analyze``; the public
+A back-end receives a :class:`~robustrel._problem.ReliabilityProblem` and returns a
+:class:`~robustrel._results.ReliabilityResult`.  Subclasses implement ``_analyze``; the public
 :meth:`Backend.analyze` (template method) validates, seeds, counts evaluations, times the run and
 stamps the bookkeeping, so every back-end is measured the same way.
 """
@@ -16,9 +16,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from ._problem import ReliabilityProblem
+from ._results import ReliabilityResult
 from .errors import AnalysisError, CapabilityError, ModelError
-from .problem import ReliabilityProblem
-from .results import ReliabilityResult
 
 __all__ = ["Backend", "Capabilities"]
 
@@ -103,7 +103,7 @@ class Backend(ABC):
             raise ModelError(f"analyze expects a ReliabilityProblem, got {type(problem).__name__}")
         if problem.space.correlation is not None and not self.capabilities.correlated_inputs:
             raise CapabilityError(f"back-end {self.name!r} does not handle correlated inputs")
-        counted = problem.counted()
+        counted = problem.fresh()  # this analysis' own counter and limit-state memory
         rng = np.random.default_rng(seed)
         t0 = time.perf_counter()
         try:

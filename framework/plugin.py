@@ -1,0 +1,63 @@
+"""The plugin API: everything a back-end uses, in one documented namespace.
+
+A back-end (built in or a third party's) imports from :mod:`robustrel` and from here, and from
+nowhere else in robustrel; the built-in plugins are held to this by a test that reads their
+source.  What is here:
+
+- the seam: :class:`Backend` (subclass it), :class:`Capabilities`, :data:`hookimpl` (mark the
+  ``robustrel_register_backends`` hook) and the registry (:func:`get_registry`,
+  :func:`register_plugin`, :class:`BackendRegistry`);
+- what ``_analyze`` receives and returns: :class:`ReliabilityProblem`,
+  :class:`ReliabilityResult`, :class:`DesignPoint` and the allowed :data:`STATUSES`;
+- the errors a back-end raises: :class:`ModelError` (bad input), :class:`CapabilityError`,
+  :class:`AnalysisError` (no trustworthy answer; carries the partial result);
+- helpers every reliability back-end needs: :func:`beta_from_probability`,
+  :func:`clopper_pearson`, :func:`empirical_cdf`, :func:`check_sampling_budget`, the
+  series-system integral (:func:`series_system`, :func:`series_probability`) and
+  :mod:`standard_normal` (``cdf``, ``sf``, ``pdf``, ``logpdf``, ``logsf``, ``ppf`` of the
+  standard normal distribution, straight from :mod:`scipy.special`).
+
+``docs/plugins.md`` writes a complete back-end with these names.
+"""
+
+from __future__ import annotations
+
+from . import _standard_normal as standard_normal
+from ._backend import Backend, Capabilities
+from ._estimators import (
+    beta_from_probability,
+    check_sampling_budget,
+    clopper_pearson,
+    empirical_cdf,
+)
+from ._problem import ReliabilityProblem
+from ._results import STATUSES, DesignPoint, ReliabilityResult
+from ._system import SeriesSystem, series_probability, series_system
+from .errors import AnalysisError, CapabilityError, ModelError, RobustrelError
+from .hookspecs import hookimpl
+from .registry import BackendRegistry, get_registry, register_plugin
+
+__all__ = [
+    "STATUSES",
+    "AnalysisError",
+    "Backend",
+    "BackendRegistry",
+    "Capabilities",
+    "CapabilityError",
+    "DesignPoint",
+    "ModelError",
+    "ReliabilityProblem",
+    "ReliabilityResult",
+    "RobustrelError",
+    "SeriesSystem",
+    "beta_from_probability",
+    "check_sampling_budget",
+    "clopper_pearson",
+    "empirical_cdf",
+    "get_registry",
+    "hookimpl",
+    "register_plugin",
+    "series_probability",
+    "series_system",
+    "standard_normal",
+]
