@@ -17,8 +17,9 @@ from robustrel.plugin import (
     standard_normal,
 )
 
+from .curvatures import curvatures, hessian
 from .form_backend import FORMBackend
-from .sorm_formulas import FORMULAS, curvatures, sorm_probabilities
+from .sorm_formulas import FORMULAS, sorm_probabilities
 
 __all__ = ["SORMBackend"]
 
@@ -59,31 +60,24 @@ class SORMBackend(FORMBackend):
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         if self.formula not in FORMULAS:
             raise ModelError(f"unknown SORM formula {self.formula!r}; use one of {FORMULAS}")
-        points, messages, diag, _ = self._form(problem)
-        if not points:
-            self._no_answer(self.method, messages, diag)
-        b0 = points[0].beta
+        outcome = self.form(problem)
+        if not outcome.points:
+            self._no_answer(self.method, outcome)
+        messages = list(outcome.messages)
+        points = outcome.design_points
+        status = self.status(points)
         per_formula: dict[str, list[float | None]] = {f: [] for f in FORMULAS}
         new_points = []
-        status = self._status(points)
-        for p in points:
-            if p.beta > b0 + self.window:
+        for fp in outcome.points:
+            p = fp.design_point
+            if p.beta > points[0].beta + self.window:  # far: its FORM probability
                 for f in FORMULAS:
                     per_formula[f].append(p.probability)
                 new_points.append(p)
                 continue
-            grad = np.asarray(p.details["gradient"])
-            H = (np.asarray(p.details["hessian"]) if "hessian" in p.details
-                 else self._hessian(problem, p.u, p.component, grad))
-            kappa = curvatures(grad, H)
-            nearer = [o for o in points if o.component == p.component and o.beta < p.beta]
-            if p.beta > 0 and np.any(1.0 + p.beta * kappa <= 0) and nearer:
-                # not a minimum of |u| on the surface but a saddle between the nearer points
-                messages.append(
-                    f"point at beta = {p.beta:.4g} of component {p.component} dropped: a saddle "
-                    f"of the distance (1 + beta*kappa <= 0 for kappa = "
-                    f"{kappa[1.0 + p.beta * kappa <= 0].round(4).tolist()}), with design points "
-                    f"of the same component nearer the mean")
+            kappa = curvatures(fp.gradient, fp.hessian if fp.hessian is not None else
+                               hessian(problem, p.u, p.component, fp.gradient, self.hessian_step))
+            if self._is_saddle(p, kappa, points, messages):
                 continue
             values, reasons = sorm_probabilities(p.beta, kappa)
             for f in FORMULAS:
@@ -100,20 +94,41 @@ class SORMBackend(FORMBackend):
                             "sorm": {f: values[f] for f in FORMULAS}})
             new_points.append(DesignPoint(**{**_fields(p), "probability": chosen,
                                              "details": details}))
-        approximations: dict[str, float | None] = {"form": None}
-        alphas = [p.alpha for p in new_points]
-        approximations["form"] = series_probability([p.beta for p in new_points], alphas)
-        for f in FORMULAS:
-            vals = per_formula[f]
-            if any(v is None for v in vals):
-                approximations[f] = None
-            else:
-                approximations[f] = series_probability([-standard_normal.ppf(v) for v in vals],
-                                                       alphas)
+        approximations = _system_approximations(new_points, per_formula)
         new_points.sort(key=lambda p: -p.probability)  # most probable (by SORM) first
         betas_eq = [-standard_normal.ppf(p.probability) for p in new_points]
-        return self._result(self.method, new_points, betas_eq, messages, diag,
+        return self._result(self.method, new_points, betas_eq, messages, outcome.diagnostics,
                             approximations=approximations, status=status)
+
+    @staticmethod
+    def _is_saddle(p: DesignPoint, kappa: np.ndarray, points: list[DesignPoint],
+                   messages: list[str]) -> bool:
+        """Whether ``p`` is not a minimum of ``|u|`` on its surface but a saddle between
+        nearer points of the same component (it is then dropped, with a message)."""
+        nearer = [o for o in points if o.component == p.component and o.beta < p.beta]
+        bad = 1.0 + p.beta * kappa <= 0
+        if not (p.beta > 0 and np.any(bad) and nearer):
+            return False
+        messages.append(
+            f"point at beta = {p.beta:.4g} of component {p.component} dropped: a saddle of the "
+            f"distance (1 + beta*kappa <= 0 for kappa = {kappa[bad].round(4).tolist()}), with "
+            "design points of the same component nearer the mean")
+        return True
+
+
+def _system_approximations(points: list[DesignPoint],
+                           per_formula: dict[str, list[float | None]]
+                           ) -> dict[str, float | None]:
+    """The series-system probability by FORM and by each SORM formula (None where a formula
+    was undefined at some point)."""
+    alphas = [p.alpha for p in points]
+    out: dict[str, float | None] = {
+        "form": series_probability([p.beta for p in points], alphas)}
+    for f in FORMULAS:
+        vals = per_formula[f]
+        out[f] = (None if any(v is None for v in vals) else
+                  series_probability([-standard_normal.ppf(v) for v in vals], alphas))
+    return out
 
 
 def _fields(p: DesignPoint) -> dict[str, Any]:

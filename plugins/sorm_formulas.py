@@ -19,34 +19,9 @@ from scipy import integrate
 
 from robustrel.plugin import standard_normal
 
-__all__ = ["FORMULAS", "curvatures", "principal_curvatures", "sorm_probabilities"]
+__all__ = ["FORMULAS", "sorm_probabilities"]
 
 FORMULAS = ("breitung", "hohenbichler", "tvedt", "paraboloid")
-
-
-def principal_curvatures(grad: np.ndarray, hessian: np.ndarray) -> tuple[np.ndarray,
-                                                                          np.ndarray]:
-    """Principal curvatures (q-1,) of ``g = 0`` at a design point (as :func:`curvatures`) and
-    their directions, unit vectors in u-space (q-1, q) tangent to the surface."""
-    q = len(grad)
-    alpha = -grad / np.linalg.norm(grad)
-    Q, _ = np.linalg.qr(np.column_stack([alpha, np.eye(q)]))
-    T = Q[:, 1:q]  # orthonormal tangent basis
-    Ht = T.T @ (0.5 * (hessian + hessian.T)) @ T / np.linalg.norm(grad)
-    kappa, W = np.linalg.eigh(Ht)
-    return kappa, (T @ W).T
-
-
-def curvatures(grad: np.ndarray, hessian: np.ndarray) -> np.ndarray:
-    """Principal curvatures of ``g = 0`` at a design point, positive when the surface bends away
-    from the origin (the failure domain is then smaller than FORM's half-space).
-
-    Parameters
-    ----------
-    grad : (q,) gradient of g in u-space at the design point.
-    hessian : (q, q) Hessian of g in u-space there.
-    """
-    return principal_curvatures(grad, hessian)[0]
 
 
 def _breitung(beta: float, k: np.ndarray) -> tuple[float | None, str]:

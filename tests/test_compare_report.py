@@ -66,7 +66,7 @@ def test_compare_keeps_every_row_and_flags_honestly(tmp_path):
 
 def test_cli_backends_json(tmp_path):
     out = tmp_path / "b.json"
-    subprocess.run([sys.executable, "-m", "robustrel._cli", "backends", "--json", str(out)],
+    subprocess.run([sys.executable, "-m", "robustrel", "backends", "--json", str(out)],
                    check=True, capture_output=True, text=True)
     data = json.loads(out.read_text())
     names = {d["name"] for d in data}
@@ -81,7 +81,7 @@ def test_cli_backends_json(tmp_path):
 def test_cli_compare_json(tmp_path):
     out = tmp_path / "c.json"
     proc = subprocess.run(
-        [sys.executable, "-m", "robustrel._cli", "compare", "spencer1994-sdof", "--controller",
+        [sys.executable, "-m", "robustrel", "compare", "spencer1994-sdof", "--controller",
          "lqr", "--limit-state", "rms_control", "--backends", "sorm,form,is,mcs",
          "--option", "mcs.max_samples=50000", "--json", str(out)],
         check=True, capture_output=True, text=True)

@@ -104,32 +104,23 @@ def test_quadrature_reference_is_converged_and_discriminating():
                                                                     rel=1e-12)
 
 
-def test_paraboloid_gauss_hermite_route_is_the_adaptive_quadrature(monkeypatch):
-    # where 64 and 128 Gauss-Hermite nodes agree their value is taken; elsewhere (a
-    # singularity of the integrand near the line) adaptive quadrature: both routes, the same
-    # probability to rounding
-    from robustrel.plugins import sorm_formulas as sf
+def test_paraboloid_formula_against_tensor_quadrature():
+    # curvatures mild and strong (1 + beta kappa down to 0.1, where the integrand of the
+    # Laplace inversion has a singularity near its line), one to three of them
+    from robustrel.plugins.sorm_formulas import sorm_probabilities
 
     rng = np.random.default_rng(7)
-    cases = []
-    while len(cases) < 60:
-        beta, k = float(rng.uniform(0.05, 9.0)), rng.normal(0.0, 0.3, int(rng.integers(1, 8)))
-        if np.all(1.0 + beta * k > 0):
-            cases.append((beta, k))
-    rule = sf._hermite_integral
-    routed: list[bool] = []
-
-    def spy(*args):
-        out = rule(*args)
-        routed.append(out is not None)
-        return out
-
-    monkeypatch.setattr(sf, "_hermite_integral", spy)
-    hermite = [sf._paraboloid(b, k)[0] for b, k in cases]
-    assert 0 < sum(routed) < len(routed)  # both routes taken
-    monkeypatch.setattr(sf, "_hermite_integral", lambda *a: None)
-    quad = [sf._paraboloid(b, k)[0] for b, k in cases]
-    np.testing.assert_allclose(hermite, quad, rtol=1e-12)
+    for trial in range(40):
+        beta = float(rng.uniform(0.3, 6.0))
+        m = int(rng.integers(1, 4))
+        k = rng.normal(0.0, 0.3, m)
+        if trial % 4 == 0:
+            k[0] = -0.9 / beta
+        if not np.all(1.0 + beta * k > 0):
+            continue
+        got = sorm_probabilities(beta, k)[0]["paraboloid"]
+        ref = _exact_paraboloid(beta, k, n=60 if m == 3 else 120)
+        assert got == pytest.approx(ref, rel=1e-7), (beta, k)
 
 
 @pytest.mark.parametrize(("beta0", "kappa"), CASES)
@@ -291,7 +282,7 @@ def test_paraboloid_formula_keeps_relative_accuracy_far_in_the_tail(beta0):
 
 
 def test_search_stops_where_it_would_find_a_known_point_again_or_leave_the_window():
-    from robustrel.plugins.design_point_search import SearchOptions, find_design_point
+    from robustrel.plugins.ihlrf import SearchOptions, find_design_point
 
     prob = _paraboloid(3.0, (0.1, 0.2, -0.05))
     star = np.array([0.0, 0.0, 0.0, 3.0])
@@ -321,7 +312,7 @@ def test_search_stops_at_a_rejected_first_trial_whose_plane_points_beyond_the_li
     # the limit 4, the line search's first trial at radius 4 is rejected by the merit test, and
     # its own plane points beyond 4 too: the search stops after that one evaluation instead of
     # backtracking towards the mean and stopping at the next iterate
-    from robustrel.plugins.design_point_search import SearchOptions, find_design_point
+    from robustrel.plugins.ihlrf import SearchOptions, find_design_point
 
     class Shallow(_ExactParaboloid):
         def evaluate(self, p):
@@ -492,7 +483,8 @@ class _UnlabelledSurfaces(LimitState):
 
 
 def test_failing_seed_steps_onto_the_nearest_tangent_plane_and_seeds_its_component():
-    from robustrel.plugins.design_point_search import SearchOptions, pilot_search
+    from robustrel.plugins.ihlrf import SearchOptions
+    from robustrel.plugins.search_strategies import pilot_search
 
     space = ParameterSpace({"u0": normal(0.0, 1.0), "u1": normal(0.0, 1.0)})
     prob = ReliabilityProblem(space, _UnlabelledSurfaces()).fresh()
@@ -534,7 +526,8 @@ def test_pilot_search_budget_domain_and_planes():
     """The pilot evaluates at most ``max_iterations`` points (the last step's included), stops
     where it would leave the physical domain, and reports when no tangent plane has the mean on
     its safe side."""
-    from robustrel.plugins.design_point_search import SearchOptions, pilot_search
+    from robustrel.plugins.ihlrf import SearchOptions
+    from robustrel.plugins.search_strategies import pilot_search
 
     space = ParameterSpace({"u0": normal(0.0, 1.0), "u1": normal(0.0, 1.0)})
     prob = ReliabilityProblem(space, _CurvedSurfaces()).fresh()

@@ -104,7 +104,7 @@ def test_mean_is_not_in_failure_and_design_point_fails():
 
 def test_cli_json_records(tmp_path):
     out = tmp_path / "sdof.json"
-    proc = subprocess.run([sys.executable, "-m", "robustrel._cli", "reproduce", "spencer1994-sdof",
+    proc = subprocess.run([sys.executable, "-m", "robustrel", "reproduce", "spencer1994-sdof",
                            "--json", str(out)], capture_output=True, text=True, check=True)
     assert "Table 4" in proc.stdout
     data = json.loads(out.read_text())
