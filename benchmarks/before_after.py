@@ -109,6 +109,9 @@ def compare_records(base: Path, mine: Path) -> dict[str, Any]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--baseline", required=True, type=Path, help="older source tree")
+    parser.add_argument("--current", type=Path,
+                        help="newer source tree (default: this one, as installed); give a "
+                        "copy to keep working on this one while the benchmark runs")
     parser.add_argument("--repeat", type=int, default=3, help="runs of each command (3)")
     parser.add_argument("--skip", nargs="*", default=[], help="commands to leave out")
     parser.add_argument("--records", action="store_true",
@@ -119,7 +122,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         base_path = shadow(base_tree, tmp / "shadow")
-        trees = {"baseline": (base_tree, base_path), "current": (CURRENT, None)}
+        current = (CURRENT, None)
+        if args.current is not None:
+            current = (args.current.resolve(), shadow(args.current.resolve(), tmp / "shadow2"))
+        trees = {"baseline": (base_tree, base_path), "current": current}
         jobs: dict[str, tuple[list[str], str | None]] = {
             k: (v, None) for k, v in COMMANDS.items() if k not in args.skip}
         if "peers" not in args.skip:

@@ -15,10 +15,7 @@ from ._api import analyze, backends
 from ._closed_loop import ClosedLoop
 from ._controllers import Controller, LTIController, StaticGain
 from ._delay import Delay
-from ._limit_states import FunctionLimitState, LimitState
-from ._parameters import (
-    Parameter,
-    ParameterSpace,
+from ._distributions import (
     deterministic,
     lognormal,
     marginal,
@@ -26,6 +23,8 @@ from ._parameters import (
     truncated_normal,
     uniform,
 )
+from ._limit_states import FunctionLimitState, LimitState
+from ._parameters import Parameter, ParameterSpace
 from ._problem import ReliabilityProblem
 from ._response import rms
 from ._results import DesignPoint, ReliabilityResult

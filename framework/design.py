@@ -285,6 +285,20 @@ def _augmented(structure: Structure, p: Mapping[str, np.ndarray], sensors: Seque
     return Aa, Ba, Ea, Ca, Da, nq
 
 
+def _checked_sensors(structure: Structure, sensors: Sequence[str]) -> tuple[str, ...]:
+    """``sensors`` as a tuple of distinct responses of ``structure`` (a ModelError if not)."""
+    if isinstance(sensors, str):
+        raise ModelError(f"sensors must be a sequence of response names, got the string "
+                         f"{sensors!r}; write ({sensors!r},)")
+    sensors = tuple(sensors)
+    if not sensors:
+        raise ModelError("sensors must name at least one response")
+    structure.check_outputs(sensors)
+    if len(set(sensors)) != len(sensors):
+        raise ModelError(f"sensors {sensors} repeat a response")
+    return sensors
+
+
 def lqg(structure: Structure, nominal: Mapping[str, Any], sensors: Sequence[str], *,
         gamma: float, delay: Delay | None = None, noise_ratio: float = 25.0,
         state_weight: Any = None, control_weight: Any = None) -> LTIController:
@@ -307,6 +321,7 @@ def lqg(structure: Structure, nominal: Mapping[str, Any], sensors: Sequence[str]
     Parameters
     ----------
     structure : Structure
+        The plant.
     nominal : mapping str -> float
         Design point; must contain the delay parameter when ``delay`` is given.
     sensors : sequence of str
@@ -334,15 +349,7 @@ def lqg(structure: Structure, nominal: Mapping[str, Any], sensors: Sequence[str]
         For an unknown sensor, ``gamma <= 0``, ``noise_ratio <= 0``, a missing or non-positive
         nominal delay, or a failed Riccati solution (e.g. an undetectable sensor set).
     """
-    if isinstance(sensors, str):
-        raise ModelError(f"sensors must be a sequence of response names, got the string "
-                         f"{sensors!r}; write ({sensors!r},)")
-    sensors = tuple(sensors)
-    if not sensors:
-        raise ModelError("sensors must name at least one response")
-    structure.check_outputs(sensors)
-    if len(set(sensors)) != len(sensors):
-        raise ModelError(f"sensors {sensors} repeat a response")
+    sensors = _checked_sensors(structure, sensors)
     if delay is not None and not isinstance(delay, Delay):
         raise ModelError(f"delay must be a robustrel Delay or None, got {delay!r}")
     ratio = _positive("noise_ratio", noise_ratio)

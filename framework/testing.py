@@ -25,8 +25,9 @@ import numpy as np
 from scipy import integrate, stats
 
 from ._backend import Backend
+from ._distributions import lognormal, normal
 from ._limit_states import FunctionLimitState
-from ._parameters import ParameterSpace, lognormal, normal
+from ._parameters import ParameterSpace
 from ._problem import ReliabilityProblem
 from ._results import ReliabilityResult
 from .errors import CapabilityError, RobustrelError

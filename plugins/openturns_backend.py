@@ -26,7 +26,6 @@ import openturns as ot
 from robustrel.plugin import (
     Backend,
     Capabilities,
-    CapabilityError,
     DesignPoint,
     ModelError,
     ReliabilityProblem,
@@ -38,6 +37,8 @@ from robustrel.plugin import (
     standard_normal,
 )
 
+from .openturns_translation import SystemFunction, joint_distribution
+
 __all__ = ["OpenTURNSFORM", "OpenTURNSIS", "OpenTURNSMCS", "OpenTURNSSORM", "OpenTURNSSubset",
            "joint_distribution"]
 
@@ -47,105 +48,6 @@ TOLERANCES = ("absolute", "relative", "residual", "constraint")
 #: Largest accepted |g(x*)| / |g(mean)| at a FORM design point.
 RESIDUAL_TOLERANCE = 1e-3
 LIMIT_STATE_CHECK = "Analytical-LimitStateToleranceFactor"
-
-
-# ---------------------------------------------------------------------- model translation
-def _scipy_parameters(dist: Any) -> dict[str, float]:
-    """Shape, ``loc`` and ``scale`` of a frozen scipy.stats distribution by name."""
-    shapes = dist.dist.shapes.split(", ") if dist.dist.shapes else []
-    values = {"loc": 0.0, "scale": 1.0}
-    values.update(zip([*shapes, "loc", "scale"], map(float, dist.args), strict=False))
-    values.update({k: float(v) for k, v in dist.kwds.items()})
-    return values
-
-
-def _marginal(name: str, dist: Any) -> ot.Distribution:
-    """The OpenTURNS marginal equal to a frozen scipy.stats distribution."""
-    kind = dist.dist.name
-    a = _scipy_parameters(dist)
-    loc, scale = a["loc"], a["scale"]
-    if kind == "norm":
-        return ot.Normal(loc, scale)
-    if kind == "lognorm":  # log X - loc ~ N(ln scale, s)
-        return ot.LogNormal(math.log(scale), a["s"], loc)
-    if kind == "uniform":
-        return ot.Uniform(loc, loc + scale)
-    if kind == "truncnorm":
-        low, high = loc + a["a"] * scale, loc + a["b"] * scale
-        if math.isfinite(low) and math.isfinite(high):
-            return ot.TruncatedNormal(loc, scale, low, high)
-        # a half-infinite ot.TruncatedNormal has a NaN standard deviation
-        bounds = ot.Interval([low], [high], [math.isfinite(low)], [math.isfinite(high)])
-        return ot.TruncatedDistribution(ot.Normal(loc, scale), bounds)
-    raise CapabilityError(
-        f"parameter {name!r} has a scipy.stats {kind!r} marginal; the OpenTURNS back-ends "
-        "translate only norm, lognorm, uniform and truncnorm"
-    )
-
-
-def joint_distribution(space: Any) -> ot.JointDistribution:
-    """The random parameters of a ParameterSpace as an OpenTURNS joint distribution."""
-    rand = [p for p in space.parameters if p.is_random]
-    marginals = [_marginal(p.name, p.distribution) for p in rand]
-    R = space.correlation
-    copula = (ot.IndependentCopula(len(rand)) if R is None
-              else ot.NormalCopula(ot.CorrelationMatrix(np.asarray(R).tolist())))
-    joint = ot.JointDistribution(marginals, copula)
-    joint.setDescription(list(space.random_names))
-    return joint
-
-
-class _SystemFunction:
-    """The series-system value of a problem as a function of its random parameters.
-
-    Deterministic parameters are inserted at their positions; every call goes through the
-    problem's counter.  With ``record`` the values are kept (for the empirical CDF).
-    """
-
-    def __init__(self, problem: ReliabilityProblem, *, record: bool = False) -> None:
-        self.problem = problem
-        self.index = [i for i, p in enumerate(problem.space.parameters) if p.is_random]
-        self.base = problem.space.means
-        self.values: list[np.ndarray] | None = [] if record else None
-        self.error: Exception | None = None
-
-    def full(self, xr: Any) -> np.ndarray:
-        """Physical vectors (N, n_parameters) from values (N, n_random) of the random ones."""
-        xr = np.atleast_2d(np.asarray(xr, dtype=float))
-        x = np.tile(self.base, (xr.shape[0], 1))
-        x[:, self.index] = xr
-        return x
-
-    def __call__(self, xr: Any) -> np.ndarray:
-        # counted by the problem, one batched system value (min over series components)
-        try:
-            g = self.problem.system_g_x(self.full(xr))
-        except Exception as exc:  # OpenTURNS turns it into a RuntimeError; run() restores it
-            self.error = exc
-            raise
-        if self.values is not None:
-            self.values.append(g)
-        return g
-
-    def event(self, gradient_step: float = 1e-5, hessian_step: float = 1e-3) -> ot.ThresholdEvent:
-        """The failure event ``g <= 0``; difference steps are in standard deviations."""
-        f = ot.PythonFunction(len(self.index), 1, func=lambda x: [float(self([x])[0])],
-                              func_sample=lambda X: self(np.asarray(X))[:, None])
-        std, ev = self.problem.space.stds[self.index], f.getEvaluation()
-        f.setGradient(ot.CenteredFiniteDifferenceGradient(ot.Point(gradient_step * std), ev))
-        f.setHessian(ot.CenteredFiniteDifferenceHessian(ot.Point(hessian_step * std), ev))
-        joint = joint_distribution(self.problem.space)
-        return ot.ThresholdEvent(ot.CompositeRandomVector(f, ot.RandomVector(joint)),
-                                 ot.LessOrEqual(), 0.0)
-
-    def run(self, algo: Any) -> None:
-        """Run an OpenTURNS algorithm; an error raised by the limit state is re-raised as is."""
-        try:
-            algo.run()
-        except RuntimeError:
-            if self.error is not None:
-                raise self.error from None
-            raise
 
 
 def _seed(rng: np.random.Generator) -> int:
@@ -189,7 +91,7 @@ class OpenTURNSFORM(Backend):
         self.gradient_step = gradient_step
 
     def _solver(self, problem: ReliabilityProblem,
-                fn: _SystemFunction) -> ot.OptimizationAlgorithm:
+                fn: SystemFunction) -> ot.OptimizationAlgorithm:
         if self.solver not in SOLVERS:
             raise ModelError(f"unknown OpenTURNS solver {self.solver!r}; use one of "
                              f"{list(SOLVERS)}")
@@ -209,7 +111,7 @@ class OpenTURNSFORM(Backend):
         solver.setStartingPoint(list(start.values()))
         return solver
 
-    def _run(self, problem: ReliabilityProblem, fn: _SystemFunction, sorm: bool = False,
+    def _run(self, problem: ReliabilityProblem, fn: SystemFunction, sorm: bool = False,
              hessian_step: float = 1e-3) -> tuple[Any, DesignPoint, list[str], dict[str, Any]]:
         """Run OpenTURNS FORM (or SORM); return its result, the design point and the checks."""
         event = fn.event(self.gradient_step, hessian_step)
@@ -270,7 +172,7 @@ class OpenTURNSFORM(Backend):
         return res, dp, messages, diag
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
-        _, dp, messages, diag = self._run(problem, _SystemFunction(problem))
+        _, dp, messages, diag = self._run(problem, SystemFunction(problem))
         return ReliabilityResult(
             method=self.method, backend=self.name,
             status="converged" if dp.converged else "not_converged",
@@ -309,7 +211,7 @@ class OpenTURNSSORM(OpenTURNSFORM):
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         if self.formula not in FORMULAS:
             raise ModelError(f"unknown SORM formula {self.formula!r}; use one of {FORMULAS}")
-        res, dp, messages, diag = self._run(problem, _SystemFunction(problem), sorm=True,
+        res, dp, messages, diag = self._run(problem, SystemFunction(problem), sorm=True,
                                             hessian_step=self.hessian_step)
         approximations: dict[str, float | None] = {"form": dp.probability}
         for f in FORMULAS:
@@ -337,7 +239,7 @@ class OpenTURNSSORM(OpenTURNSFORM):
 
 
 # ---------------------------------------------------------------------- sampling
-def _simulate(algo: Any, fn: _SystemFunction, block_size: int, target_cov: float | None = None,
+def _simulate(algo: Any, fn: SystemFunction, block_size: int, target_cov: float | None = None,
               max_samples: int | None = None) -> tuple[float, tuple[float, float], float, int,
                                                         list[str]]:
     """Run a simulation algorithm; return p, its 95 % interval, c.o.v., samples, failed checks."""
@@ -396,7 +298,7 @@ class OpenTURNSMCS(Backend):
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         check_sampling_budget(self.target_cov, self.max_samples, self.block_size)
         seed = _seed(rng)
-        fn = _SystemFunction(problem, record=True)
+        fn = SystemFunction(problem, record=True)
         algo = ot.ProbabilitySimulationAlgorithm(fn.event(), ot.MonteCarloExperiment())
         out = _simulate(algo, fn, self.block_size, self.target_cov, self.max_samples)
         cdf = empirical_cdf(np.concatenate(fn.values or [np.empty(0)]))
@@ -435,7 +337,7 @@ class OpenTURNSIS(Backend):
         check_sampling_budget(self.target_cov, self.max_samples, self.block_size)
         form = OpenTURNSFORM(solver=self.solver, max_iterations=self.max_iterations,
                              gradient_step=self.gradient_step)
-        fn = _SystemFunction(problem)
+        fn = SystemFunction(problem)
         res, dp, messages, _ = form._run(problem, fn)
         n_form = problem.n_evaluations
         seed = _seed(rng)
@@ -483,7 +385,7 @@ class OpenTURNSSubset(Backend):
                              f"{self.conditional_probability!r}")
         check_sampling_budget(1.0, self.max_outer_sampling, self.block_size)
         seed = _seed(rng)
-        fn = _SystemFunction(problem)
+        fn = SystemFunction(problem)
         algo = ot.SubsetSampling(fn.event(), float(self.proposal_range),
                                  float(self.conditional_probability))
         algo.setMaximumOuterSampling(int(self.max_outer_sampling))

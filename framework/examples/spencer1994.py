@@ -19,8 +19,9 @@ import numpy as np
 from .._closed_loop import ClosedLoop
 from .._controllers import Controller, LTIController, StaticGain
 from .._delay import Delay
+from .._distributions import deterministic, normal
 from .._limit_states import LimitState
-from .._parameters import ParameterSpace, deterministic, normal
+from .._parameters import ParameterSpace
 from .._problem import ReliabilityProblem
 from .._rms_limit_states import RMSControl, RMSResponse
 from .._stability import Stability
