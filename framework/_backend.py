@@ -73,7 +73,13 @@ class Backend(ABC):
         return f"{type(self).__name__}({opts})"
 
     def require(self, capability: str) -> None:
-        """Raise :class:`CapabilityError` unless this back-end has ``capability``."""
+        """Raise :class:`CapabilityError` unless this back-end has ``capability``.
+
+        Parameters
+        ----------
+        capability : str
+            A field of :class:`Capabilities`.
+        """
         known = [f.name for f in dataclasses.fields(Capabilities)]
         if capability not in known:
             raise CapabilityError(f"unknown capability {capability!r}; use one of {known}")

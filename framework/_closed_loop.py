@@ -135,14 +135,26 @@ class ClosedLoop:
         return (*self.structure.output_names, *CONTROL_OUTPUTS)
 
     def check_outputs(self, names: Sequence[str]) -> None:
-        """Raise a :class:`ModelError` naming any unknown response."""
+        """Raise a :class:`ModelError` naming any unknown response.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Response names.
+        """
         bad = [n for n in names if n not in self.output_names]
         if bad:
             raise ModelError(
                 f"unknown response {bad}; the closed loop has {list(self.output_names)}")
 
     def physical(self, p: Mapping[str, np.ndarray]) -> tuple[np.ndarray, list[str]]:
-        """Mask of physically meaningful samples (positive delay included) and the reasons."""
+        """Mask of physically meaningful samples (positive delay included) and the reasons.
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
         ok, why = self.structure.physical(p)
         if self.delay is not None:
             tau = np.asarray(p[self.delay.parameter], dtype=float)
@@ -152,7 +164,13 @@ class ClosedLoop:
         return ok, why
 
     def assemble(self, p: Mapping[str, np.ndarray]) -> ClosedLoopBatch:
-        """Closed-loop matrices for a batch of parameters (name -> (N,) arrays)."""
+        """Closed-loop matrices for a batch of parameters (name -> (N,) arrays).
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
         plant = self.structure.matrices(p)
         Cy, Dy = self.structure.outputs(p, self.controller.sensors)
         N, n, _ = plant.A.shape

@@ -66,7 +66,13 @@ class Delay:
         return self._D1
 
     def realize(self, tau: np.ndarray) -> DelayBatch:
-        """Pade block for a batch of delays (seconds), shape (N,)."""
+        """Pade block for a batch of delays (seconds), shape (N,).
+
+        Parameters
+        ----------
+        tau : (N,) array
+            Delays in seconds.
+        """
         tau = np.asarray(tau, dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
             inv = 1.0 / tau
@@ -74,7 +80,13 @@ class Delay:
                           self._C1, self._D1)
 
     def system(self, tau: float) -> control.StateSpace:
-        """The Pade block for one delay as a python-control ``StateSpace``."""
+        """The Pade block for one delay as a python-control ``StateSpace``.
+
+        Parameters
+        ----------
+        tau : float
+            The delay in seconds (> 0).
+        """
         if not tau > 0:
             raise ModelError(f"delay {self.parameter!r} must be > 0 s, got {tau!r}")
         return control.ss(self._A1 / tau, self._B1 / tau, self._C1, self._D1)

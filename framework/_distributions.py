@@ -29,7 +29,17 @@ def _check_spread(name: str, std: float) -> None:
 
 
 def normal(mean: float, std: float, *, name: str = "normal") -> Any:
-    """Gaussian marginal (frozen ``scipy.stats.norm``); a deterministic value if ``std == 0``."""
+    """Gaussian marginal (frozen ``scipy.stats.norm``); a deterministic value if ``std == 0``.
+
+    Parameters
+    ----------
+    mean : float
+        The mean.
+    std : float
+        The standard deviation (>= 0; 0 gives a deterministic value).
+    name : str
+        Label of the parameter, for error messages.
+    """
     _check_spread(name, std)
     if std == 0:
         return deterministic(mean)
@@ -37,7 +47,17 @@ def normal(mean: float, std: float, *, name: str = "normal") -> Any:
 
 
 def lognormal(mean: float, std: float, *, name: str = "lognormal") -> Any:
-    """Lognormal marginal given by its mean and standard deviation (not those of the log)."""
+    """Lognormal marginal given by its mean and standard deviation (not those of the log).
+
+    Parameters
+    ----------
+    mean : float
+        The mean of the variable (> 0), not of its logarithm.
+    std : float
+        Its standard deviation (>= 0).
+    name : str
+        Label of the parameter, for error messages.
+    """
     _check_spread(name, std)
     if mean <= 0:
         raise ModelError(f"mean of lognormal {name!r} is {mean!r}; it must be > 0")
@@ -48,7 +68,15 @@ def lognormal(mean: float, std: float, *, name: str = "lognormal") -> Any:
 
 
 def uniform(low: float, high: float, *, name: str = "uniform") -> Any:
-    """Uniform marginal on ``[low, high]``."""
+    """Uniform marginal on ``[low, high]``.
+
+    Parameters
+    ----------
+    low, high : float
+        The bounds (finite, low <= high).
+    name : str
+        Label of the parameter, for error messages.
+    """
     if not (np.isfinite(low) and np.isfinite(high)) or high < low:
         raise ModelError(f"uniform {name!r} needs finite low <= high, got [{low!r}, {high!r}]")
     if high == low:
@@ -59,7 +87,17 @@ def uniform(low: float, high: float, *, name: str = "uniform") -> Any:
 def truncated_normal(
     mean: float, std: float, low: float = -np.inf, high: float = np.inf, *, name: str = "truncnorm"
 ) -> Any:
-    """Normal distribution of parameters ``mean, std`` truncated to ``[low, high]``."""
+    """Normal distribution of parameters ``mean, std`` truncated to ``[low, high]``.
+
+    Parameters
+    ----------
+    mean, std : float
+        Parameters of the normal distribution before truncation.
+    low, high : float
+        The truncation bounds.
+    name : str
+        Label of the parameter, for error messages.
+    """
     _check_spread(name, std)
     if std == 0:
         return deterministic(mean)
@@ -80,7 +118,13 @@ class _Deterministic:
 
 
 def deterministic(value: float) -> _Deterministic:
-    """A parameter fixed at ``value`` (it has no standard normal coordinate)."""
+    """A parameter fixed at ``value`` (it has no standard normal coordinate).
+
+    Parameters
+    ----------
+    value : float
+        The value (finite).
+    """
     if not np.isfinite(value):
         raise ModelError(f"deterministic value must be finite, got {value!r}")
     return _Deterministic(float(value))
@@ -102,6 +146,16 @@ def marginal(kind: str, *args: float, name: str | None = None) -> Any:
 
     Any other name is looked up in ``scipy.stats`` and called with ``args`` as its shape, loc and
     scale parameters (``marginal("gumbel_r", 10, 2)``).
+
+    Parameters
+    ----------
+    kind : str
+        A factory name (normal, lognormal, uniform, truncated_normal, deterministic) or the
+        name of a scipy.stats continuous distribution.
+    *args : float
+        Its parameters.
+    name : str, optional
+        Label of the parameter, for error messages.
     """
     label = name or kind
     key = kind.lower()

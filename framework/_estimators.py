@@ -19,7 +19,13 @@ __all__ = ["beta_from_probability", "check_sampling_budget", "clopper_pearson", 
 
 
 def beta_from_probability(p: float) -> float:
-    """``-Phi^{-1}(p)``, with ``+inf`` for ``p <= 0`` and ``-inf`` for ``p >= 1``."""
+    """``-Phi^{-1}(p)``, with ``+inf`` for ``p <= 0`` and ``-inf`` for ``p >= 1``.
+
+    Parameters
+    ----------
+    p : float
+        A probability.
+    """
     if p <= 0:
         return math.inf
     if p >= 1:
@@ -28,7 +34,17 @@ def beta_from_probability(p: float) -> float:
 
 
 def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Exact binomial confidence interval for ``k`` failures in ``n`` trials."""
+    """Exact binomial confidence interval for ``k`` failures in ``n`` trials.
+
+    Parameters
+    ----------
+    k : int
+        Failures.
+    n : int
+        Trials.
+    confidence : float
+        Level of the interval.
+    """
     if not 0 < confidence < 1 or n < 1 or not 0 <= k <= n:
         raise ModelError(f"clopper_pearson needs 0 <= k <= n, n >= 1 and 0 < confidence < 1; "
                          f"got k={k!r}, n={n!r}, confidence={confidence!r}")
@@ -39,7 +55,15 @@ def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
 
 
 def empirical_cdf(values: np.ndarray, n_points: int = 2000) -> dict[str, np.ndarray]:
-    """``{"g": sorted values, "probability": P(G <= g)}`` on at most ``n_points`` points."""
+    """``{"g": sorted values, "probability": P(G <= g)}`` on at most ``n_points`` points.
+
+    Parameters
+    ----------
+    values : array_like
+        Samples.
+    n_points : int
+        Most points kept.
+    """
     gs = np.sort(np.asarray(values, dtype=float).ravel())
     if gs.size == 0:
         return {}
@@ -48,7 +72,15 @@ def empirical_cdf(values: np.ndarray, n_points: int = 2000) -> dict[str, np.ndar
 
 
 def check_sampling_budget(target_cov: float, max_samples: int, batch_size: int) -> None:
-    """Raise a :class:`ModelError` naming a non-positive target or budget."""
+    """Raise a :class:`ModelError` naming a non-positive target or budget.
+
+    Parameters
+    ----------
+    target_cov : float
+        Target coefficient of variation.
+    max_samples, batch_size : int
+        Budget and batch of evaluations.
+    """
     if not target_cov > 0:
         raise ModelError(f"target_cov must be > 0, got {target_cov!r}")
     if int(max_samples) < 1 or int(batch_size) < 1:

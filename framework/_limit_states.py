@@ -112,7 +112,13 @@ class LimitState(ABC):
 
     @abstractmethod
     def evaluate(self, p: Batch) -> np.ndarray:
-        """Component values (N, n_components) for parameters given as name -> (N,) arrays."""
+        """Component values (N, n_components) for parameters given as name -> (N,) arrays.
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
 
     def evaluate_system(self, p: Batch) -> np.ndarray:
         """Series-system value ``min_j g_j`` (N,); limit states may have a faster route.

@@ -92,36 +92,23 @@ class ModeTracker:
         previous eigenvalue's separation from the other clusters.
 
         The matching is greedy over the distances between new eigenvalues and predictions,
-        nearest pair first; where every new eigenvalue and its nearest prediction are each
-        other's nearest (the rule) that is the permutation of nearest neighbours.
+        nearest pair first (:func:`_greedy`); where every new eigenvalue and its nearest
+        prediction are each other's nearest (the rule) that is the permutation of nearest
+        neighbours, found for the whole batch at once.
         """
-        N, n = prev.shape
+        n = prev.shape[1]
         D = np.abs(new[:, :, None] - pred[:, None, :])  # (N, new i, prev j)
+        src = D.argmin(axis=2)  # (N, i)
+        mutual = (np.take_along_axis(D.argmin(axis=1), src, axis=1)
+                  == np.arange(n)[None, :]).all(axis=1)
+        for r in np.flatnonzero(~mutual):
+            src[r] = _greedy(D[r])
         other = lab_prev[:, :, None] != lab_prev[:, None, :]
         P = np.abs(prev[:, :, None] - prev[:, None, :])
         sep = np.where(other, P, np.inf).min(axis=2)  # (N, prev j)
-        nearest = D.argmin(axis=2)  # (N, i)
-        mutual = (np.take_along_axis(D.argmin(axis=1), nearest, axis=1)
-                  == np.arange(n)[None, :]).all(axis=1)
-        if mutual.all():
-            d_ij = np.take_along_axis(D, nearest[:, :, None], axis=2)[:, :, 0]
-            s_j = np.take_along_axis(sep, nearest, axis=1)
-            return (np.take_along_axis(lab_prev, nearest, axis=1), nearest,
-                    _relative_move(d_ij, s_j).max(axis=1))
-        labels = np.empty((N, n), dtype=int)
-        src = np.empty((N, n), dtype=int)
-        ratio = np.zeros(N)
-        rows = np.arange(N)
-        Dk = D.copy()
-        for _ in range(n):
-            flat = Dk.reshape(N, -1).argmin(axis=1)
-            i, j = np.divmod(flat, n)
-            labels[rows, i] = lab_prev[rows, j]
-            src[rows, i] = j
-            ratio = np.maximum(ratio, _relative_move(D[rows, i, j], sep[rows, j]))
-            Dk[rows, i, :] = np.inf
-            Dk[rows, :, j] = np.inf
-        return labels, src, ratio
+        moved = np.take_along_axis(D, src[:, :, None], axis=2)[:, :, 0]
+        ratio = _relative_move(moved, np.take_along_axis(sep, src, axis=1)).max(axis=1)
+        return np.take_along_axis(lab_prev, src, axis=1), src, ratio
 
     @staticmethod
     def _near_mean(lam: np.ndarray, lab: np.ndarray, vel: np.ndarray) -> np.ndarray:
@@ -178,31 +165,38 @@ class ModeTracker:
         paths = _Paths(start, velocity, first)
         if velocity is not None:
             paths.vel = self._near_mean(paths.lam, paths.lab, paths.vel)
-        while paths.active.size:
-            active = paths.active
-            t_try = np.minimum(1.0, paths.t[active] + paths.step[active])
-            lam = paths.eigenvalues_at(matrices_at, t_try)
-            dt = t_try - paths.t[active]
-            pred = paths.lam[active] + paths.vel[active] * dt[:, None]
-            labels, src, ratio = self._match(paths.lam[active], paths.lab[active], lam, pred)
+        while paths.index.size:
+            t_try = np.minimum(1.0, paths.t + paths.step)
+            new = paths.eigenvalues_at(matrices_at, t_try)
+            dt = (t_try - paths.t)[:, None]
+            labels, src, ratio = self._match(paths.lam, paths.lab, new, paths.lam + paths.vel * dt)
             clear = ratio <= self.max_move
-            ok = clear | (paths.halvings[active] >= self.max_halvings)
-            paths.forced[active[ok & ~clear]] = True
-            acc = active[ok]
-            before = paths.lam[acc][np.arange(ok.sum())[:, None], src[ok]]
-            paths.vel[acc] = self._near_mean(lam[ok], labels[ok],
-                                             (lam[ok] - before) / dt[ok][:, None])
-            paths.lam[acc], paths.lab[acc] = lam[ok], labels[ok]
-            paths.t[acc] = t_try[ok]
-            paths.step[acc] = np.minimum(2.0 * paths.step[acc], 1.0)
-            rej = active[~ok]
-            paths.step[rej] *= 0.5
-            paths.halvings[rej] += 1
-            paths.active = active[paths.t[active] < 1.0]
-        out = np.full((len(paths.lam), self.n_clusters), -np.inf)
+            ok = clear | (paths.halvings >= self.max_halvings)
+            vel = self._near_mean(new, labels,
+                                  (new - np.take_along_axis(paths.lam, src, axis=1)) / dt)
+            paths.advance(ok, ok & ~clear, t_try, new, labels, vel)
+        out = np.full((len(paths.lam_end), self.n_clusters), -np.inf)
         for c in range(self.n_clusters):
-            out[:, c] = np.where(paths.lab == c, paths.lam.real, -np.inf).max(axis=1)
-        return out, paths.lam, paths.lab, paths.solves, paths.forced
+            out[:, c] = np.where(paths.lab_end == c, paths.lam_end.real, -np.inf).max(axis=1)
+        return out, paths.lam_end, paths.lab_end, paths.solves, paths.forced
+
+
+def _greedy(D: np.ndarray) -> list[int]:
+    """The greedy matching of one path: for each new eigenvalue ``i`` the previous one
+    ``j`` it continues, taking the pairs of the distance table ``D`` (n, n) nearest first
+    (ties in row-major order), each row and column once.  In plain Python over the sorted
+    distances: at the size of a loop's spectrum NumPy's per-call cost would dominate."""
+    n = len(D)
+    src, free_i, free_j, left = [0] * n, [True] * n, [True] * n, n
+    for flat in np.argsort(D, axis=None, kind="stable").tolist():
+        i, j = divmod(flat, n)
+        if free_i[i] and free_j[j]:
+            free_i[i] = free_j[j] = False
+            src[i] = j
+            left -= 1
+            if not left:
+                break
+    return src
 
 
 def _relative_move(d: np.ndarray, sep: np.ndarray) -> np.ndarray:
@@ -215,9 +209,9 @@ def _relative_move(d: np.ndarray, sep: np.ndarray) -> np.ndarray:
 
 
 class _Paths:
-    """The state of a batch of continuation paths: eigenvalues, labels and velocities at the
-    last accepted ``t``, the next step, the halvings so far, which paths are still going, and
-    the eigenvalue solves."""
+    """A batch of continuation paths: the paths still going (their sample ``index``, and at
+    their last accepted ``t`` the eigenvalues, labels and velocities, with the next step and
+    the halvings so far), the end states of those done, the forced ones, and the solves."""
 
     def __init__(self, start: tuple[np.ndarray, np.ndarray], velocity: np.ndarray | None,
                  first: np.ndarray | None) -> None:
@@ -225,9 +219,10 @@ class _Paths:
         N = len(self.lam)
         self.vel = (np.zeros_like(self.lam) if velocity is None
                     else np.array(velocity, dtype=complex))
+        self.index = np.arange(N)
         self.t, self.step = np.zeros(N), np.ones(N)
         self.halvings = np.zeros(N, dtype=int)
-        self.active = np.arange(N)
+        self.lam_end, self.lab_end = self.lam.copy(), self.lab.copy()
         self.forced = np.zeros(N, dtype=bool)
         self.solves = 0
         self.first = None if first is None else np.asarray(first, dtype=complex)
@@ -235,17 +230,39 @@ class _Paths:
 
     def eigenvalues_at(self, matrices_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
                        t_try: np.ndarray) -> np.ndarray:
-        """The eigenvalues of the active paths at ``t_try``: solved, or at ``t = 1`` those
-        handed over (counted once per path)."""
-        active = self.active
+        """The eigenvalues of the paths still going at ``t_try``: solved, or at ``t = 1``
+        those handed over (counted once per path)."""
+        index = self.index
         if self.first is None:
-            self.solves += len(active)
-            return np.linalg.eigvals(matrices_at(active, t_try))
+            self.solves += len(index)
+            return np.linalg.eigvals(matrices_at(index, t_try))
         end = t_try >= 1.0
-        lam = np.empty((len(active), self.lam.shape[1]), dtype=complex)
-        lam[end] = self.first[active[end]]
+        lam = np.empty((len(index), self.lam.shape[1]), dtype=complex)
+        lam[end] = self.first[index[end]]
         if not end.all():
-            lam[~end] = np.linalg.eigvals(matrices_at(active[~end], t_try[~end]))
-        self.solves += int((~end).sum() + self.unused[active[end]].sum())
-        self.unused[active[end]] = False
+            lam[~end] = np.linalg.eigvals(matrices_at(index[~end], t_try[~end]))
+        self.solves += int((~end).sum() + self.unused[index[end]].sum())
+        self.unused[index[end]] = False
         return lam
+
+    def advance(self, ok: np.ndarray, forced: np.ndarray, t_try: np.ndarray, lam: np.ndarray,
+                lab: np.ndarray, vel: np.ndarray) -> None:
+        """Accept the steps ``ok`` (to ``t_try``, with their eigenvalues, labels and
+        velocities; ``forced`` those accepted only because the halvings ran out), halve the
+        others, and set aside the paths that reached ``t = 1``."""
+        self.forced[self.index[forced]] = True
+        keep = ok[:, None]
+        self.lam = np.where(keep, lam, self.lam)
+        self.lab = np.where(keep, lab, self.lab)
+        self.vel = np.where(keep, vel, self.vel)
+        self.t = np.where(ok, t_try, self.t)
+        self.step = np.where(ok, np.minimum(2.0 * self.step, 1.0), 0.5 * self.step)
+        self.halvings = self.halvings + ~ok
+        done = self.t >= 1.0
+        if done.any():
+            self.lam_end[self.index[done]] = self.lam[done]
+            self.lab_end[self.index[done]] = self.lab[done]
+            going = ~done
+            self.index, self.t, self.step = self.index[going], self.t[going], self.step[going]
+            self.halvings = self.halvings[going]
+            self.lam, self.lab, self.vel = self.lam[going], self.lab[going], self.vel[going]

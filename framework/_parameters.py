@@ -190,7 +190,15 @@ class ParameterSpace:
         raise ModelError(f"no parameter named {name!r}; the space has {list(self.names)}")
 
     def with_parameter(self, name: str, distribution: Any) -> ParameterSpace:
-        """A copy with the marginal of ``name`` replaced (the copula is kept if shapes allow)."""
+        """A copy with the marginal of ``name`` replaced (the copula is kept if shapes allow).
+
+        Parameters
+        ----------
+        name : str
+            The parameter replaced.
+        distribution : frozen scipy.stats distribution or deterministic(value)
+            Its new marginal.
+        """
         self[name]
         new = [Parameter(p.name, distribution, p.unit) if p.name == name else p
                for p in self.parameters]
@@ -241,7 +249,13 @@ class ParameterSpace:
         return x
 
     def to_standard(self, x: Any) -> np.ndarray:
-        """Map physical vectors (N, n_parameters) to standard normal points (N, n_random)."""
+        """Map physical vectors (N, n_parameters) to standard normal points (N, n_random).
+
+        Parameters
+        ----------
+        x : array_like, shape (N, n_parameters) or (n_parameters,)
+            Physical points.
+        """
         arr = np.asarray(x, dtype=float)
         if arr.ndim == 1:
             arr = arr[None, :]
@@ -259,7 +273,15 @@ class ParameterSpace:
 
     def jacobian_x_u(self, u: Any, x: np.ndarray | None = None) -> np.ndarray:
         """d x / d u at points u, shape (N, n_parameters, n_random) (zero rows for fixed ones);
-        ``x = to_physical(u)`` when the caller has it."""
+        ``x = to_physical(u)`` when the caller has it.
+
+        Parameters
+        ----------
+        u : array_like, shape (N, n_random)
+            Standard normal points.
+        x : ndarray, optional
+            ``to_physical(u)``, when the caller has it.
+        """
         u = self._as_u(u)
         parts = self._normal_parts  # type: ignore[attr-defined]
         if parts is not None:
@@ -287,12 +309,26 @@ class ParameterSpace:
         return dxdz
 
     def sample(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Draw ``n`` samples; returns ``(u, x)``."""
+        """Draw ``n`` samples; returns ``(u, x)``.
+
+        Parameters
+        ----------
+        n : int
+            Number of samples.
+        rng : numpy.random.Generator
+            The generator.
+        """
         u = rng.standard_normal((int(n), self.n_random))
         return u, self.to_physical(u)
 
     def as_mapping(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        """Columns of a batch ``x`` (N, n_parameters) by parameter name."""
+        """Columns of a batch ``x`` (N, n_parameters) by parameter name.
+
+        Parameters
+        ----------
+        x : ndarray, shape (N, n_parameters)
+            The batch.
+        """
         return {n: x[:, i] for i, n in enumerate(self.names)}
 
     def describe(self) -> list[dict[str, Any]]:

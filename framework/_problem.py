@@ -33,8 +33,12 @@ class ReliabilityProblem:
     space : ParameterSpace
         Every parameter the limit state reads must be in it.
     limit_state : LimitState
+        The question asked of them.
     name : str, optional
         Label for reports.
+    counter : EvaluationCounter, optional
+        The tally this problem object counts its evaluations in (a new one by default; a
+        nested problem shares its parent's).
     """
 
     space: ParameterSpace
@@ -112,7 +116,13 @@ class ReliabilityProblem:
 
     # ------------------------------------------------------------------ evaluation
     def g_x(self, x: Any) -> np.ndarray:
-        """Component values (N, n_components) at physical points (N, n_parameters)."""
+        """Component values (N, n_components) at physical points (N, n_parameters).
+
+        Parameters
+        ----------
+        x : array_like, shape (N, n_parameters)
+            Physical points.
+        """
         return self._call(self.evaluator.evaluate, x)
 
     def _call(self, fn: Any, x: Any) -> np.ndarray:
@@ -124,15 +134,33 @@ class ReliabilityProblem:
         return out
 
     def g_u(self, u: Any) -> np.ndarray:
-        """Component values (N, n_components) at standard normal points (N, n_random)."""
+        """Component values (N, n_components) at standard normal points (N, n_random).
+
+        Parameters
+        ----------
+        u : array_like, shape (N, n_random)
+            Standard normal points.
+        """
         return self.g_x(self.space.to_physical(u))
 
     def system_g_x(self, x: Any) -> np.ndarray:
-        """Series-system value ``min_j g_j`` (N,) at physical points (N, n_parameters)."""
+        """Series-system value ``min_j g_j`` (N,) at physical points (N, n_parameters).
+
+        Parameters
+        ----------
+        x : array_like, shape (N, n_parameters)
+            Physical points.
+        """
         return self._call(self.evaluator.evaluate_system, x)
 
     def system_g_u(self, u: Any) -> np.ndarray:
-        """Series-system value ``min_j g_j`` (N,) at standard normal points."""
+        """Series-system value ``min_j g_j`` (N,) at standard normal points.
+
+        Parameters
+        ----------
+        u : array_like, shape (N, n_random)
+            Standard normal points.
+        """
         return self.system_g_x(self.space.to_physical(u))
 
     @property
@@ -144,6 +172,11 @@ class ReliabilityProblem:
         """Exact values (N, m) and Jacobians (N, m, n_random) at standard normal points.
 
         A value with its exact gradient counts as one evaluation per point.
+
+        Parameters
+        ----------
+        u : array_like, shape (N, n_random)
+            Standard normal points.
         """
         return self._gradient_call(self.evaluator.gradient, u)
 
@@ -166,7 +199,13 @@ class ReliabilityProblem:
     def untracked_gradient_u(self, u: Any) -> tuple[np.ndarray, np.ndarray]:
         """Values (K,) and u-space Jacobian (K, n_random) of the limit state's untracked
         functions at one point (:meth:`LimitState.untracked_gradient`), counted as one
-        evaluation."""
+        evaluation.
+
+        Parameters
+        ----------
+        u : (n_random,) array
+            The point.
+        """
         g, J = self._gradient_call(self.evaluator.untracked_gradient,
                                    np.asarray(u, dtype=float).reshape(1, -1))
         return g[0], J[0]
@@ -213,7 +252,15 @@ class ReliabilityProblem:
     def describe(self, u: Any, component: int) -> dict[str, Any]:
         """What the limit state says about one component at one point (counted as one
         evaluation when the limit state analyses the point; see
-        :meth:`LimitState.describe`)."""
+        :meth:`LimitState.describe`).
+
+        Parameters
+        ----------
+        u : (n_random,) array
+            The point.
+        component : int
+            The component described.
+        """
         x = self.space.to_physical(np.asarray(u, dtype=float).reshape(1, -1))
         info = dict(self.evaluator.describe(self.space.as_mapping(x), component))
         if info:
@@ -221,6 +268,12 @@ class ReliabilityProblem:
         return info
 
     def is_physical(self, u: Any) -> tuple[np.ndarray, list[str]]:
-        """Whether standard normal points map into the model's physical domain (not counted)."""
+        """Whether standard normal points map into the model's physical domain (not counted).
+
+        Parameters
+        ----------
+        u : array_like, shape (N, n_random)
+            Standard normal points.
+        """
         x = self.space.to_physical(u)
         return self.limit_state.physical(self.space.as_mapping(x))

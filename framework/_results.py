@@ -217,7 +217,13 @@ class ReliabilityResult:
         return {f.name: _jsonable(getattr(self, f.name)) for f in fields(self)}
 
     def to_json(self, **kwargs: Any) -> str:
-        """Serialise to a JSON string."""
+        """Serialise to a JSON string.
+
+        Parameters
+        ----------
+        **kwargs
+            Passed to :func:`json.dumps` (``indent=1``, ...).
+        """
         return json.dumps(self.to_dict(), **kwargs)
 
     @classmethod

@@ -134,7 +134,13 @@ class Stability(LoopLimitState):
     def untracked_gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
         """``-Re lambda_k`` (N, n) of every eigenvalue in LAPACK's order, with exact
         derivatives (N, n, P), no mode tracking (``-inf`` and zero where the matrix is not
-        finite)."""
+        finite).
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
         keys = list(self.parameter_names)
         A, finite, lam, dlam = mode_sensitivities(self.loop, stack_columns(p, keys))
         out = np.full(A.shape[:2], -np.inf)

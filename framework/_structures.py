@@ -54,22 +54,47 @@ class Structure(ABC):
 
     @abstractmethod
     def matrices(self, p: Batch) -> PlantBatch:
-        """Stacked ``(A, B, E)`` for a batch of parameters given as name -> (N,) arrays."""
+        """Stacked ``(A, B, E)`` for a batch of parameters given as name -> (N,) arrays.
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
 
     @abstractmethod
     def outputs(self, p: Batch, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
-        """Output maps ``y = C z + D u`` of named responses: ``C (N, ny, n)``, ``D (N, ny, r)``."""
+        """Output maps ``y = C z + D u`` of named responses: ``C (N, ny, n)``, ``D (N, ny, r)``.
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        names : sequence of str
+            Response names (:attr:`output_names`).
+        """
 
     def physical(self, p: Batch) -> tuple[np.ndarray, list[str]]:
         """Mask (N,) of physically meaningful samples and, for the others, what is wrong.
 
         The default accepts everything; structures with masses or stiffnesses override it.
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
         """
         n = len(next(iter(p.values())))
         return np.ones(n, dtype=bool), []
 
     def check_outputs(self, names: Sequence[str]) -> None:
-        """Raise a :class:`ModelError` naming any unknown response."""
+        """Raise a :class:`ModelError` naming any unknown response.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Response names.
+        """
         bad = [n for n in names if n not in self.output_names]
         if bad:
             raise ModelError(

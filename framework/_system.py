@@ -25,7 +25,21 @@ __all__ = ["SeriesSystem", "series_probability", "series_system"]
 
 @dataclass(frozen=True)
 class SeriesSystem:
-    """Probability of a union of linearised failure events, with bounds."""
+    """Probability of a union of linearised failure events, with bounds.
+
+    Attributes
+    ----------
+    probability : float
+        Of the union.
+    beta : float
+        Its reliability index.
+    lower_bound, upper_bound : float
+        Ditlevsen's bounds.
+    correlation : ndarray
+        ``alpha_i . alpha_j``, in the order given.
+    alpha : ndarray
+        The system direction (its squares are the importance factors).
+    """
 
     probability: float
     beta: float
@@ -150,7 +164,15 @@ def _sorted_components(betas: Any, alphas: Any) -> tuple[np.ndarray, np.ndarray,
 
 def series_probability(betas: Any, alphas: Any) -> float:
     """The probability of :func:`series_system` alone (no direction, no bounds): what a
-    report of several approximations of one system needs."""
+    report of several approximations of one system needs.
+
+    Parameters
+    ----------
+    betas : (m,) array_like
+        Reliability indices.
+    alphas : (m, q) array_like
+        Unit design-point directions.
+    """
     b, _, R, _ = _sorted_components(betas, alphas)
     return _union(b, R)
 

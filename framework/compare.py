@@ -33,7 +33,29 @@ SAMPLING_TOLERANCE = 0.10
 
 @dataclass(frozen=True)
 class ComparisonRow:
-    """One back-end's answer to one problem, with its agreement flag."""
+    """One back-end's answer to one problem, with its agreement flag.
+
+    Attributes
+    ----------
+    case : mapping
+        Labels of the problem (controller, limit state).
+    backend, method, status : str
+        Who answered, how, and how well.
+    probability, beta : float or None
+        The answer (None for an error).
+    ci_low, ci_high : float or None
+        Its interval, where sampled.
+    n_evaluations : int or None
+        Its cost.
+    wall_s : float
+        Its wall time.
+    agrees : bool
+        Whether it agrees with the consensus.
+    message : str
+        Why not, or what went wrong.
+    result : ReliabilityResult or None
+        The whole result.
+    """
 
     case: Mapping[str, str]
     backend: str
@@ -73,6 +95,13 @@ def agreement(result: ReliabilityResult, reference: ReliabilityResult) -> tuple[
     the reference's own first-order index where it reports one (the FORM-to-SORM difference is
     curvature, not disagreement).  An answer whose status is not ``converged`` does not agree
     (it says itself that it cannot be trusted).
+
+    Parameters
+    ----------
+    result : ReliabilityResult
+        The answer judged.
+    reference : ReliabilityResult
+        The consensus.
     """
     if result.status != "converged":
         return False, f"status {result.status}"

@@ -138,6 +138,11 @@ def state_sensors(structure: Structure) -> tuple[str, ...]:
     """Response names that measure the full state ``[x, x']`` of the structure, in state order.
 
     ``("x", "v")`` for a single story, ``("x1", .., "xn", "v1", .., "vn")`` otherwise.
+
+    Parameters
+    ----------
+    structure : Structure
+        The structure.
     """
     n = _n_dof(structure)
     names = ("x", "v") if n == 1 else (*(f"x{i + 1}" for i in range(n)),
@@ -153,6 +158,13 @@ def stiffness_matrix(structure: Structure, nominal: Mapping[str, Any]) -> np.nda
 
     Computed as ``M (-A_xv)`` with ``M = diag(masses)`` and ``A_xv`` the velocity-from-displacement
     block of the state matrix, i.e. the tridiagonal shear-frame matrix of the story stiffnesses.
+
+    Parameters
+    ----------
+    structure : ShearBuilding
+        The building.
+    nominal : mapping name -> float
+        The parameter values.
     """
     if not isinstance(structure, ShearBuilding):
         raise ModelError(f"stiffness_matrix needs a ShearBuilding, got {structure!r}; give "
@@ -169,6 +181,13 @@ def natural_frequencies(structure: Structure, nominal: Mapping[str, Any]) -> np.
     """Undamped natural frequencies (rad/s, ascending) of the uncontrolled structure at ``nominal``.
 
     The square roots of the eigenvalues of ``-A_xv`` (= ``M^{-1} K``), with the state ``[x, x']``.
+
+    Parameters
+    ----------
+    structure : Structure
+        The structure.
+    nominal : mapping name -> float
+        The parameter values.
     """
     p = _nominal_batch(structure, nominal)
     n = _n_dof(structure)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import logging
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,7 +27,19 @@ ENTRY_POINT_GROUP = "robustrel"
 
 @dataclass(frozen=True)
 class BackendInfo:
-    """Where a registered back-end comes from."""
+    """Where a registered back-end comes from.
+
+    Attributes
+    ----------
+    name : str
+        The registered name.
+    cls : type
+        The back-end class.
+    plugin : str
+        The plugin that registered it.
+    version : str
+        That plugin's distribution version.
+    """
 
     name: str
     cls: type[Backend]
@@ -51,6 +64,13 @@ class BackendRegistry:
             version: str | None = None) -> None:
         """Register a back-end class under ``cls.name``.
 
+        Parameters
+        ----------
+        cls : type
+            A :class:`Backend` subclass.
+        plugin, version : str, optional
+            Where it comes from (the plugin being loaded by default).
+
         Raises
         ------
         ModelError
@@ -70,12 +90,24 @@ class BackendRegistry:
         self._items[name] = BackendInfo(name, cls, plugin or p, version or v)
 
     def remove(self, name: str) -> None:
-        """Unregister a back-end (for tests and run-time plugins)."""
+        """Unregister a back-end (for tests and run-time plugins).
+
+        Parameters
+        ----------
+        name : str
+            The registered name.
+        """
         self.get(name)
         del self._items[name]
 
     def get(self, name: str) -> type[Backend]:
-        """The class registered as ``name``."""
+        """The class registered as ``name``.
+
+        Parameters
+        ----------
+        name : str
+            The registered name.
+        """
         try:
             return self._items[name].cls
         except KeyError:
@@ -89,7 +121,15 @@ class BackendRegistry:
             ) from None
 
     def create(self, name: str, **options: Any) -> Backend:
-        """Instantiate back-end ``name`` with options (an unknown option is a TypeError)."""
+        """Instantiate back-end ``name`` with options (an unknown option is a TypeError).
+
+        Parameters
+        ----------
+        name : str
+            The registered name.
+        **options
+            The back-end's options.
+        """
         return self.get(name)(**options)
 
     def names(self) -> list[str]:
@@ -111,6 +151,8 @@ class BackendRegistry:
 
 _REGISTRY: BackendRegistry | None = None
 _MANAGER: pluggy.PluginManager | None = None
+#: Analyses in threads may ask for the registry at once: it is built once.
+_LOCK = threading.Lock()
 
 
 def _build() -> tuple[BackendRegistry, pluggy.PluginManager]:
@@ -147,13 +189,22 @@ def _call_register(pm: pluggy.PluginManager, plugin: Any, registry: BackendRegis
 def get_registry() -> BackendRegistry:
     """The process-wide registry, built from the entry points on first use."""
     global _REGISTRY, _MANAGER
-    if _REGISTRY is None:
-        _REGISTRY, _MANAGER = _build()
-    return _REGISTRY
+    with _LOCK:
+        if _REGISTRY is None:
+            _REGISTRY, _MANAGER = _build()
+        return _REGISTRY
 
 
 def register_plugin(plugin: Any, name: str | None = None) -> None:
-    """Register a plugin object at run time and let it add its back-ends."""
+    """Register a plugin object at run time and let it add its back-ends.
+
+    Parameters
+    ----------
+    plugin : object
+        A module or object implementing the hooks.
+    name : str, optional
+        Its name in the plugin manager.
+    """
     registry = get_registry()
     assert _MANAGER is not None
     _MANAGER.register(plugin, name=name)

@@ -45,7 +45,15 @@ def _cells(row: ComparisonRow) -> list[str]:
 
 
 def format_rows(rows: Sequence[ComparisonRow], *, message_width: int = 70) -> str:
-    """Terminal tables, one per case."""
+    """Terminal tables, one per case.
+
+    Parameters
+    ----------
+    rows : sequence of ComparisonRow
+        The rows of :func:`~robustrel.compare.compare`.
+    message_width : int
+        Width at which messages are cut.
+    """
     out: list[str] = []
     for key in dict.fromkeys(_case_key(r) for r in rows):
         group = [r for r in rows if _case_key(r) == key]
@@ -64,7 +72,15 @@ def format_rows(rows: Sequence[ComparisonRow], *, message_width: int = 70) -> st
 
 
 def write_json(rows: Sequence[ComparisonRow], path: str | Path) -> None:
-    """One record per (case, back-end)."""
+    """One record per (case, back-end).
+
+    Parameters
+    ----------
+    rows : sequence of ComparisonRow
+        The rows of :func:`~robustrel.compare.compare`.
+    path : str or Path
+        The file.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps([r.to_dict() for r in rows], indent=1))
@@ -122,7 +138,17 @@ def _figures(rows: Sequence[ComparisonRow], folder: Path, stem: str) -> dict[str
 
 def write_markdown(rows: Sequence[ComparisonRow], path: str | Path, *,
                    title: str = "robustrel comparison report") -> list[Path]:
-    """A Markdown report with PNG figures written beside it; returns the files written."""
+    """A Markdown report with PNG figures written beside it; returns the files written.
+
+    Parameters
+    ----------
+    rows : sequence of ComparisonRow
+        The rows of :func:`~robustrel.compare.compare`.
+    path : str or Path
+        The Markdown file (its figures go beside it).
+    title : str
+        The page's title.
+    """
     path = Path(path)
     folder = path.parent
     folder.mkdir(parents=True, exist_ok=True)

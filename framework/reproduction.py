@@ -24,7 +24,21 @@ __all__ = ["Record", "format_records", "reproduce", "reproduce_sdof"]
 
 @dataclass(frozen=True)
 class Record:
-    """One published number and ours."""
+    """One published number and ours.
+
+    Attributes
+    ----------
+    table, controller, quantity : str
+        What the number is.
+    paper : float
+        The published value.
+    computed : float
+        Ours.
+    n_evaluations : int, optional
+        Evaluations of the analysis (beta records).
+    extra : dict
+        Anything else reported with it.
+    """
 
     table: str
     controller: str
@@ -58,7 +72,17 @@ _TABLES = {"4": ("stability", "table4_stability"),
 
 def reproduce_sdof(*, method: str = "sorm", formula: str = "paraboloid",
                    progress: Callable[[str], None] | None = None) -> list[Record]:
-    """Tables 3-6 of the SDOF example, every number paired with the published one."""
+    """Tables 3-6 of the SDOF example, every number paired with the published one.
+
+    Parameters
+    ----------
+    method : str
+        The registered back-end of the tables.
+    formula : str
+        The SORM formula (with ``method='sorm'``).
+    progress : callable, optional
+        Called with a line before each analysis.
+    """
     ref = sp.reference()["sdof"]
     records: list[Record] = []
     t3 = ref["table3_nominal_rms"]
@@ -327,7 +351,15 @@ def figures(example: str, folder: str, **options: Any) -> list[str]:
 
 
 def reproduce(example: str, **options: Any) -> list[Record]:
-    """Run a built-in reproduction by name (``spencer1994-sdof``)."""
+    """Run a built-in reproduction by name (``spencer1994-sdof``).
+
+    Parameters
+    ----------
+    example : str
+        ``spencer1994-sdof`` or ``spencer1994-3dof``.
+    **options
+        Passed to the example's reproduction (``method``, ``formula``, ``progress``).
+    """
     try:
         fn = _REPRODUCERS[example]
     except KeyError:
@@ -343,7 +375,13 @@ def _fmt(v: float) -> str:
 
 
 def format_records(records: Sequence[Record]) -> str:
-    """Plain-text tables: one block per published table."""
+    """Plain-text tables: one block per published table.
+
+    Parameters
+    ----------
+    records : sequence of Record
+        The records of :func:`reproduce`.
+    """
     lines: list[str] = []
     titles = {"3": "Table 3: nominal RMS responses (unit white noise)",
               "4": "Table 4: stability (SORM)",

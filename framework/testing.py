@@ -49,7 +49,21 @@ class CheckSkipped(Exception):  # noqa: N818 - it is a signal, not an error
 
 @dataclass(frozen=True)
 class ReferenceCase:
-    """A reliability problem with an exact answer."""
+    """A reliability problem with an exact answer.
+
+    Attributes
+    ----------
+    name : str
+        Short name (the check is ``reference_<name>``).
+    build : callable
+        Makes the problem.
+    probability : float
+        Its exact failure probability.
+    requires : tuple of str
+        Capabilities a back-end needs for the case.
+    form_exact : bool
+        Whether FORM is exact there (a half-space in u-space).
+    """
 
     name: str
     build: Callable[[], ReliabilityProblem]
@@ -283,7 +297,15 @@ def _instances(backends: Iterable[Backend | type[Backend] | str]) -> list[Backen
 
 def check_backend(backend: Backend | type[Backend] | str,
                   opt_outs: Mapping[str, str] | None = None) -> dict[str, str]:
-    """Run every check; returns ``{check: "passed" | "skipped: ..." | "failed: ..."}``."""
+    """Run every check; returns ``{check: "passed" | "skipped: ..." | "failed: ..."}``.
+
+    Parameters
+    ----------
+    backend : Backend, its class or a registered name
+        The back-end checked.
+    opt_outs : mapping check name -> reason, optional
+        Checks it opts out of.
+    """
     (b,) = _instances([backend])
     out = {}
     for name, check in CHECKS.items():

@@ -81,12 +81,23 @@ def sdof_space(**overrides: tuple[float, float]) -> ParameterSpace:
     """Table 1 as a ParameterSpace: m, c, k, tau independent Gaussian; k_c, alpha fixed.
 
     ``overrides`` replaces (mean, std) of a parameter, e.g. ``tau=(0.001, 0.0001)``.
+
+    Parameters
+    ----------
+    **overrides : (float, float)
+        (mean, std) of a parameter to replace, e.g. ``tau=(0.001, 0.0001)``.
     """
     return _gaussian_space(SDOF_TABLE1, "SDOF", overrides)
 
 
 def sdof_controller(name: str) -> Controller:
-    """Table 2 controller ``lqr``, ``phase`` or ``kalman``; u = -(k_x(s) x + k_v(s) x')."""
+    """Table 2 controller ``lqr``, ``phase`` or ``kalman``; u = -(k_x(s) x + k_v(s) x').
+
+    Parameters
+    ----------
+    name : str
+        ``lqr``, ``phase`` or ``kalman``.
+    """
     c = reference()["sdof"]["table2_controllers"]
     if name not in SDOF_CONTROLLERS:
         raise ModelError(f"unknown SDOF controller {name!r}; use one of {SDOF_CONTROLLERS}")
@@ -98,13 +109,29 @@ def sdof_controller(name: str) -> Controller:
 
 
 def sdof_loop(controller: str, *, pade_order: int = 3) -> ClosedLoop:
-    """The SDOF structure under ``controller`` through a Pade model of the random delay."""
+    """The SDOF structure under ``controller`` through a Pade model of the random delay.
+
+    Parameters
+    ----------
+    controller : str
+        A controller of Table 2.
+    pade_order : int
+        Order of the Pade model of the delay.
+    """
     return ClosedLoop(ShearBuilding(1), sdof_controller(controller),
                       Delay("tau", order=pade_order))
 
 
 def sdof_limit_state(limit_state: str, loop: ClosedLoop) -> LimitState:
-    """``stability``, ``rms_displacement`` (0.018 in) or ``rms_control`` (0.055 in)."""
+    """``stability``, ``rms_displacement`` (0.018 in) or ``rms_control`` (0.055 in).
+
+    Parameters
+    ----------
+    limit_state : str
+        ``stability``, ``rms_displacement`` or ``rms_control``.
+    loop : ClosedLoop
+        The loop it is asked of.
+    """
     if limit_state == "stability":
         return Stability(loop)
     if limit_state == "rms_displacement":
@@ -116,14 +143,32 @@ def sdof_limit_state(limit_state: str, loop: ClosedLoop) -> LimitState:
 
 def sdof_problem(controller: str, limit_state: str, *, pade_order: int = 3,
                  space: ParameterSpace | None = None) -> ReliabilityProblem:
-    """The reliability problem of one (controller, limit state) cell of Tables 4-6."""
+    """The reliability problem of one (controller, limit state) cell of Tables 4-6.
+
+    Parameters
+    ----------
+    controller : str
+        A controller of Table 2.
+    limit_state : str
+        ``stability``, ``rms_displacement`` or ``rms_control``.
+    pade_order : int
+        Order of the Pade model of the delay.
+    space : ParameterSpace, optional
+        Table 1 by default.
+    """
     loop = sdof_loop(controller, pade_order=pade_order)
     return ReliabilityProblem(space or sdof_space(), sdof_limit_state(limit_state, loop),
                               name=f"spencer1994-sdof/{controller}/{limit_state}")
 
 
 def sdof_nominal_rms(controller: str) -> dict[str, float]:
-    """Table 3 quantities at the mean parameters: sigma_x, sigma_xdot, sigma_u and J."""
+    """Table 3 quantities at the mean parameters: sigma_x, sigma_xdot, sigma_u and J.
+
+    Parameters
+    ----------
+    controller : str
+        A controller of Table 2.
+    """
     from .._response import rms
 
     space = sdof_space()
@@ -161,7 +206,13 @@ THREEDOF_THRESHOLDS = {
 
 
 def threedof_space(**overrides: tuple[float, float]) -> ParameterSpace:
-    """Table 7 as a ParameterSpace: ten independent Gaussians; k_c and alpha fixed."""
+    """Table 7 as a ParameterSpace: ten independent Gaussians; k_c and alpha fixed.
+
+    Parameters
+    ----------
+    **overrides : (float, float)
+        (mean, std) of a parameter to replace, e.g. ``tau=(0.001, 0.0001)``.
+    """
     return _gaussian_space(THREEDOF_TABLE7, "3DOF", overrides)
 
 
@@ -172,7 +223,17 @@ def _means(space: ParameterSpace) -> dict[str, float]:
 def threedof_controller(name: str, *, design_delay: float | None = None,
                         pade_order: int = 3) -> Controller:
     """One of the three LQG compensators of section 3.2, designed on the nominal building with
-    the Pade model of the delay (``design_delay`` seconds; the mean, 36 ms, by default)."""
+    the Pade model of the delay (``design_delay`` seconds; the mean, 36 ms, by default).
+
+    Parameters
+    ----------
+    name : str
+        ``state_feedback_g200``, ``accel_feedback_g200`` or ``accel_feedback_g5000``.
+    design_delay : float, optional
+        The delay of the design model, seconds.
+    pade_order : int
+        Order of its Pade model.
+    """
     from ..design import lqg
 
     if name not in THREEDOF_DESIGNS:
@@ -186,13 +247,31 @@ def threedof_controller(name: str, *, design_delay: float | None = None,
 
 
 def threedof_loop(controller: str | Controller, *, pade_order: int = 3) -> ClosedLoop:
-    """The random building under a fixed controller through a Pade block of the random delay."""
+    """The random building under a fixed controller through a Pade block of the random delay.
+
+    Parameters
+    ----------
+    controller : str or Controller
+        A controller of section 3.2, or any.
+    pade_order : int
+        Order of the Pade model of the delay.
+    """
     ctrl = threedof_controller(controller) if isinstance(controller, str) else controller
     return ClosedLoop(ShearBuilding(3), ctrl, Delay("tau", order=pade_order))
 
 
 def threedof_limit_state(limit_state: str, loop: ClosedLoop, controller: str) -> LimitState:
-    """``stability``, ``rms_displacement`` (top floor, Table 9) or ``rms_control`` (Table 10)."""
+    """``stability``, ``rms_displacement`` (top floor, Table 9) or ``rms_control`` (Table 10).
+
+    Parameters
+    ----------
+    limit_state : str
+        ``stability``, ``rms_displacement`` or ``rms_control``.
+    loop : ClosedLoop
+        The loop it is asked of.
+    controller : str
+        The controller's name (it sets the RMS targets).
+    """
     if limit_state == "stability":
         return Stability(loop)
     if limit_state not in THREEDOF_THRESHOLDS:
@@ -206,7 +285,19 @@ def threedof_limit_state(limit_state: str, loop: ClosedLoop, controller: str) ->
 
 def threedof_problem(controller: str, limit_state: str, *, pade_order: int = 3,
                      space: ParameterSpace | None = None) -> ReliabilityProblem:
-    """The reliability problem of one (controller, limit state) cell of Tables 8-10."""
+    """The reliability problem of one (controller, limit state) cell of Tables 8-10.
+
+    Parameters
+    ----------
+    controller : str
+        A controller of section 3.2.
+    limit_state : str
+        ``stability``, ``rms_displacement`` or ``rms_control``.
+    pade_order : int
+        Order of the Pade model of the delay.
+    space : ParameterSpace, optional
+        Table 7 by default.
+    """
     loop = threedof_loop(controller, pade_order=pade_order)
     return ReliabilityProblem(space or threedof_space(),
                               threedof_limit_state(limit_state, loop, controller),
