@@ -5,10 +5,9 @@ Every analysis goes through a :class:`robustrel.ReliabilityProblem` built afresh
 counter for every limit-state point they ask for, and no run inherits another's warm start.
 ``robustrel.analyze(problem, name, seed=0)`` is timed around the call; each analysis is run
 ``--repeat`` times (7), each time on a fresh problem, and the shortest wall time is kept (as
-``timeit`` does: on this noisy machine a single run can take three times as long, and slow
-spells last seconds; with three repeats the summed wall-time ratio of the same code ranged
-0.43-0.54 within one hour, with seven 0.45-0.46), after checking that every repeat gave the
-same answer and count.  ``--malloc-top-pad MB`` asks glibc
+``timeit`` does: on a shared machine a single run can take three times as long, and slow
+spells last seconds), after checking that every repeat gave the same answer and count.
+``--malloc-top-pad MB`` asks glibc
 (``mallopt(M_TOP_PAD)``) to keep that much free memory at the top of the heap, for both tools
 alike: robustrel's many small NumPy temporaries otherwise make the heap shrink and grow again,
 and the page faults make its wall times vary by up to 3x from run to run (OpenTURNS' hardly

@@ -131,16 +131,11 @@ def output_variance_batch(A: np.ndarray, E: np.ndarray, S: np.ndarray,
         B = np.linalg.solve(Vb, (Ef / d[None, :, None]).astype(complex))  # (k, n, l)
         W = (Cf * d[None, None, :]) @ Vb  # (k, m, n)
         M = 1.0 / (lam[:, :, None] + np.conj(lam[:, None, :]))  # (k, n, n)
-        if B.shape[2] == 1:  # one disturbance: B S B^H is an outer product, so with
-            z = W * (np.sqrt(S[0, 0]) * B[:, None, :, 0])  # z_ki = W_ki B_i sqrt(S)
-            var = -2.0 * np.pi * np.einsum("bki,bij,bkj->bk", z, M, np.conj(z)).real
-            az = np.abs(z)
-            size = 2.0 * np.pi * np.einsum("bki,bij,bkj->bk", az, np.abs(M), az)
-        else:
-            G = (B @ S @ np.conj(np.swapaxes(B, 1, 2))) * M
-            var = -2.0 * np.pi * np.einsum("bki,bij,bkj->bk", W, G, np.conj(W)).real
-            aW = np.abs(W)
-            size = 2.0 * np.pi * np.einsum("bki,bij,bkj->bk", aW, np.abs(G), aW)
+        G = (B @ S @ np.conj(np.swapaxes(B, 1, 2))) * M
+        var = -2.0 * np.pi * np.einsum("bki,bij,bkj->bk", W, G, np.conj(W)).real
+        aW = np.abs(W)
+        # the summed magnitudes of the terms bound the rounding error of their sum
+        size = 2.0 * np.pi * np.einsum("bki,bij,bkj->bk", aW, np.abs(G), aW)
         good = (stable & np.isfinite(var).all(axis=1) & np.isfinite(size).all(axis=1)
                 & (size <= _CANCELLATION_LIMIT * np.maximum(np.abs(var), 1e-300)).all(axis=1))
     idx = finite

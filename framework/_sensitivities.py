@@ -13,7 +13,6 @@ these for stacked matrices, so they are written here.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -29,9 +28,6 @@ Batch = Mapping[str, np.ndarray]
 
 #: Perturbed copies assembled per call by :func:`matrix_derivatives`.
 _BLOCK = 64
-#: Loops up to this many states take every parameter's eigenvalue derivative in one product;
-#: larger ones go parameter by parameter over the non-zero rows of dA/dp.
-_SMALL_LOOP = 24
 
 
 def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batch,
@@ -71,17 +67,6 @@ def _stepped_copies(X: np.ndarray, where: Sequence[int], steps: np.ndarray,
     return Xb
 
 
-@functools.cache
-def _step_signs(P: int, b: int) -> np.ndarray:
-    """(2 P + b, P): +1 and -1 where :func:`_stepped_copies` steps a column, 0 elsewhere (read
-    only: shared between calls)."""
-    E = np.zeros((2 * P + b, P))
-    E[b + 2 * np.arange(P), np.arange(P)] = 1.0
-    E[b + 2 * np.arange(P) + 1, np.arange(P)] = -1.0
-    E.setflags(write=False)
-    return E
-
-
 def matrix_derivatives_x(build: Callable[[Batch], tuple[np.ndarray, ...]],
                          keys: Sequence[str], X: np.ndarray, where: Sequence[int], *,
                          rel_step: float = 1e-6, with_base: bool = False,
@@ -93,16 +78,8 @@ def matrix_derivatives_x(build: Callable[[Batch], tuple[np.ndarray, ...]],
     P = len(where)
     # copies ordered (base if asked,) (parameter k, sign +/-, sample): (2 P + b) N samples
     b = 1 if with_base else 0
-    if P == K and tuple(where) == tuple(range(K)):  # every column (the rule)
-        steps = rel_step * np.maximum(np.abs(X), 1e-3)  # (N, P)
-        if np.isfinite(steps).all():  # X + (+1, -1 or 0) * step: one product and one sum
-            Xb = X[None] + _step_signs(P, b)[:, None, :] * steps[None]
-        else:  # a non-finite step must not touch the other columns (0 * inf)
-            Xb = _stepped_copies(X, range(K), steps, b)
-    else:
-        steps = rel_step * np.maximum(np.abs(X[:, where]), 1e-3)  # (N, P)
-        Xb = _stepped_copies(X, where, steps, b)
-    Xb = Xb.reshape(-1, K)
+    steps = rel_step * np.maximum(np.abs(X[:, where]), 1e-3)  # (N, P)
+    Xb = _stepped_copies(X, where, steps, b).reshape(-1, K)
     total = (2 * P + b) * N
     if total <= _BLOCK:  # one call
         arrays = list(build({k: Xb[:, i] for i, k in enumerate(keys)}))
@@ -135,19 +112,26 @@ def eigenvalue_derivatives(lam: np.ndarray, V: np.ndarray,
                            dA: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
     """``d lambda / d p`` (N, n, P) for eigenvalues ``lam`` (N, n), eigenvectors ``V`` (N, n, n)
     and matrix derivatives ``dA[k]`` (N, n, n) of P parameters (a sequence, or one array
-    (P, N, n, n))."""
+    (P, N, n, n)): ``w_k (dA/dp) v_k`` with ``W = V^-1``, over the rows of ``dA/dp`` that are
+    not zero anywhere in the batch (a story parameter touches a few rows of a building's
+    ``A``).
+
+    Parameters
+    ----------
+    lam : (N, n) array
+        Eigenvalues (simple).
+    V : (N, n, n) array
+        Their eigenvectors, as columns.
+    dA : sequence of (N, n, n) arrays, or (P, N, n, n) array
+        The matrix derivatives.
+
+    Returns
+    -------
+    (N, n, P) complex array
+    """
     W = np.linalg.inv(V)
-    n = lam.shape[1]
-    if n <= _SMALL_LOOP and len(dA):
-        # small loops: every parameter in one product (Python overhead dominates there)
-        D = (np.swapaxes(dA, 0, 1) if isinstance(dA, np.ndarray)
-             else np.stack(dA, axis=1))  # (N, P, n, n)
-        WdA = W[:, None] @ D  # (N, P, n, n)
-        return np.einsum("bpkl,blk->bkp", WdA, V).astype(complex, copy=False)  # V may be real
     out = np.empty((*lam.shape, len(dA)), dtype=complex)
     for p, d in enumerate(dA):
-        # only the rows of dA/dp that are not zero anywhere in the batch contribute (a story
-        # parameter touches a few rows of a building's A): w_k dA v_k over those rows
         rows = np.flatnonzero(np.any(d != 0, axis=(0, 2)))
         WdA = W[:, :, rows] @ d[:, rows, :]  # (N, n, n), BLAS
         out[:, :, p] = np.einsum("bkl,blk->bk", WdA, V)

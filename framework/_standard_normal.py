@@ -3,8 +3,8 @@
 ``scipy.stats.norm`` computes these same special functions, but its distribution machinery
 (argument checks, broadcasting, masking) costs some 30 microseconds per scalar call, against
 about 0.1 for the function itself; FORM, SORM and the series system call them a few hundred
-times per analysis.  The values are bit for bit those of ``scipy.stats.norm`` (the tests check
-it), so nothing is written here but the names.
+times per analysis.  The values are those of ``scipy.stats.norm`` (the tests compare them), so
+nothing is written here but the names.
 """
 
 from __future__ import annotations

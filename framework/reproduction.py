@@ -19,7 +19,8 @@ from ._api import analyze
 from .errors import ModelError
 from .examples import spencer1994 as sp
 
-__all__ = ["Record", "format_records", "reproduce", "reproduce_sdof"]
+__all__ = ["Record", "format_records", "match_design_points", "reproduce", "reproduce_3dof",
+           "reproduce_sdof"]
 
 
 @dataclass(frozen=True)
@@ -185,13 +186,22 @@ def sdof_figures(folder: str, *, n_samples: int = 20_000, seed: int = 0) -> list
 MATCH_COSINE = 0.9
 
 
-def _match(paper_points: Sequence[Mapping[str, Any]], ours: Sequence[Any],
-           names: Sequence[str]) -> tuple[list[Any], list[float]]:
+def match_design_points(paper_points: Sequence[Mapping[str, Any]], ours: Sequence[Any],
+                        names: Sequence[str]) -> tuple[list[Any], list[float]]:
     """Pair each published design point with ours by the pattern of importance factors.
 
     The paper gives no coordinates, only squared importance factors: the pairing maximises the
     cosine between the vectors of |alpha| (greedy over all pairs).  Returns the pairs and their
     cosines (a pair below :data:`MATCH_COSINE` is not the paper's point).
+
+    Parameters
+    ----------
+    paper_points : sequence of mapping
+        Published points, each with its ``importance`` (percent) in the order of ``names``.
+    ours : sequence of DesignPoint
+        The design points found.
+    names : sequence of str
+        The random parameters, in the paper's order.
     """
     def vec(imp: Sequence[float]) -> np.ndarray:
         v = np.sqrt(np.maximum(np.asarray(imp, dtype=float), 0.0))
@@ -235,12 +245,22 @@ def _point_records(table: str, controller: str, label: Any, pub: Mapping[str, An
 
 def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
                    progress: Callable[[str], None] | None = None) -> list[Record]:
-    """Tables 8-10 of the three-story building and the nominal claims of section 3.2."""
+    """Tables 8-10 of the three-story building and the nominal claims of section 3.2.
+
+    Parameters
+    ----------
+    method : str
+        The registered back-end of the tables.
+    formula : str
+        The SORM formula (with ``method='sorm'``).
+    progress : callable, optional
+        Called with a line before each analysis.
+
+    Returns
+    -------
+    list of Record
+    """
     from ._api import analyze as run
-    from ._closed_loop import ClosedLoop
-    from ._controllers import StaticGain
-    from ._response import rms
-    from ._structures import ShearBuilding
 
     ref = sp.reference()["three_dof"]
     names = ref["importance_columns"]
@@ -251,7 +271,7 @@ def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
             progress(f"Table 8: {c} / stability")
         res = run(sp.threedof_problem(c, "stability"), method, **options)
         pub = ref["table8_stability"][c]
-        matched, sims = _match(pub["design_points"], res.design_points, names)
+        matched, sims = match_design_points(pub["design_points"], res.design_points, names)
         for k, (pp, dp, cos) in enumerate(zip(pub["design_points"], matched, sims, strict=True),
                                           start=1):
             note = {}
@@ -283,7 +303,7 @@ def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
                 progress(f"Table {table}: {c} / {ls}")
             res = run(sp.threedof_problem(c, ls), method, **options)
             pub = ref[key][c]
-            (dp,), (cos,) = _match([pub], res.design_points, names)
+            (dp,), (cos,) = match_design_points([pub], res.design_points, names)
             system = {"system_beta": res.beta, "system_p": res.failure_probability,
                       "n_design_points": len(res.design_points), "status": res.status,
                       "most_probable_beta": float(-standard_normal.ppf(
@@ -293,7 +313,22 @@ def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
                 system["note"] = ("no design point with the paper's importance pattern; the "
                                   "most probable one is shown")
             records += _point_records(table, c, None, pub, dp, names, res.n_evaluations, system)
-    # nominal claims of the text: gamma = 5000 against the uncontrolled building and gamma = 200
+    records += _nominal_claims()
+    if progress:
+        progress("text: 1 ms mean delay")
+    records += delay_1ms_claim(method=method)
+    return records
+
+
+def _nominal_claims() -> list[Record]:
+    """The text's nominal claims: gamma = 5000 against the uncontrolled building and against
+    the gamma = 200 controllers."""
+    from ._closed_loop import ClosedLoop
+    from ._controllers import StaticGain
+    from ._response import rms
+    from ._structures import ShearBuilding
+
+    records: list[Record] = []
     space = sp.threedof_space()
     means = dict(zip(space.names, space.means, strict=True))
     bare = ClosedLoop(ShearBuilding(3), StaticGain([[0.0]], sensors=("x1",)))
@@ -308,9 +343,6 @@ def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
                               f"rms_control_reduction_percent_vs_{other}", 65.0,
                               100.0 * (1.0 - g5[1] / nominal[other][1]),
                               extra={"rms_u": g5[1], f"rms_u_{other}": nominal[other][1]}))
-    if progress:
-        progress("text: 1 ms mean delay")
-    records += delay_1ms_claim(method=method)
     return records
 
 

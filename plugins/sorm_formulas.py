@@ -4,14 +4,12 @@ Breitung (1984), Hohenbichler and Rackwitz (1988), Tvedt's three-term formula (1
 exact probability content of the curvature-fitted paraboloid (Tvedt 1990, the integral his
 three-term formula approximates; PROBAN's SORM), each returned with the reason when it is
 undefined for the curvatures at hand (SciPy has none of them, so they are written here; the
-paraboloid's one-dimensional integral is done by NumPy's Gauss-Hermite rule where two orders
-agree, by :func:`scipy.integrate.quad` elsewhere).
+paraboloid's one-dimensional integral is done by :func:`scipy.integrate.quad`).
 """
 
 from __future__ import annotations
 
 import cmath
-import functools
 import math
 
 import numpy as np
@@ -99,11 +97,7 @@ def _paraboloid(beta: float, k: np.ndarray) -> tuple[float | None, str]:
         logv = 0.5 * z * z - z * beta - 0.5 * logs - cmath.log(z)
         return cmath.exp(logv - scale).real
 
-    hermite = _hermite_integral(c, beta, k, scale)
-    if hermite is not None:
-        val, err = hermite
-    else:
-        val, err = integrate.quad(integrand, 0.0, np.inf, limit=400, epsabs=0.0, epsrel=1e-10)
+    val, err = integrate.quad(integrand, 0.0, np.inf, limit=400, epsabs=0.0, epsrel=1e-10)
     p = float(val * np.exp(scale) / np.pi)
     if not (np.isfinite(p) and 0 < p < 1) or abs(err) > 1e-6 * max(abs(val), 1e-300):
         return None, (f"paraboloid integral did not converge (value {p:.3g}, error estimate "
@@ -132,37 +126,6 @@ def _saddle(beta: float, kl: list[float], lo: float, hi: float) -> float:
             return new
         c = new
     return c
-
-
-@functools.lru_cache(maxsize=4)
-def _hermite_rule(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Gauss-Hermite nodes and weights (weight ``exp(-x^2)``), NumPy's, computed once."""
-    return np.polynomial.hermite.hermgauss(n)
-
-
-def _hermite_integral(c: float, beta: float, k: np.ndarray, scale: float
-                      ) -> tuple[float, float] | None:
-    """The paraboloid's integral ``int_0^inf Re[h(c + i y)] dy`` by Gauss-Hermite quadrature,
-    or None when 64 and 128 nodes disagree beyond ``1e-11`` of the value.
-
-    On the line through the saddle ``h`` carries the factor ``exp(-y^2 / 2)`` of
-    ``exp(s^2 / 2)`` exactly, and ``Re h`` is even in ``y`` (``h(conj s) = conj h(s)``), so the
-    integral is half that over the real line with the Gaussian as weight: for a smooth rest
-    (singularities of ``1/s`` and ``(1 + kappa s)^(-1/2)`` far from the line) the rule
-    converges exponentially, and the two orders agreeing is its error estimate.  Some 190
-    vectorised evaluations, against several hundred scalar ones of adaptive quadrature (which
-    takes over when the rest is not smooth enough)."""
-    vals = []
-    for n in (64, 128):
-        x, w = _hermite_rule(n)
-        z = c + 1j * np.sqrt(2.0) * x
-        logv = (0.5 * c * c - scale + 1j * c * np.sqrt(2.0) * x - z * beta
-                - 0.5 * np.log(1.0 + k[:, None] * z[None, :]).sum(axis=0) - np.log(z))
-        vals.append(float(0.5 * np.sqrt(2.0) * (w * np.exp(logv).real).sum()))
-    err = abs(vals[1] - vals[0])
-    if not (np.isfinite(vals[1]) and err <= 1e-11 * abs(vals[1])):
-        return None
-    return vals[1], err
 
 
 _IMPL = {"breitung": _breitung, "hohenbichler": _hohenbichler, "tvedt": _tvedt,

@@ -24,7 +24,7 @@ from robustrel.examples.spencer1994 import sdof_problem
 
 chaospy = pytest.importorskip("chaospy")
 
-from robustrel.plugins.chaospy_pce import ChaospyPCE, _first_order_sobol  # noqa: E402
+from robustrel.plugins.chaospy_pce import ChaospyPCE  # noqa: E402
 
 P_LINEAR = float(stats.norm.cdf(-2.5 / np.sqrt(3.25)))  # 8.28e-2
 P_SDOF_LQR_RMS_X = 0.1419  # Monte Carlo value of P(sigma_x > 0.018) under the LQR controller
@@ -171,11 +171,9 @@ def test_evaluation_count_is_training_plus_validation(scheme, n_train):
         assert any(f"3^2 = {n_train} limit-state evaluations" in m for m in res.messages)
 
 
-def test_counted_problem_matches_reported_count():
-    problem = linear_problem().fresh()
-    res = ChaospyPCE(order=1, n_surrogate_samples=1000)._analyze(problem,
-                                                                np.random.default_rng(0))
-    assert problem.n_evaluations == res.diagnostics["n_training"] + 1000 == 2 * 3 + 1000
+def test_reported_count_is_training_plus_validation():
+    res = ChaospyPCE(order=1, n_surrogate_samples=1000).analyze(linear_problem(), seed=0)
+    assert res.n_evaluations == res.diagnostics["n_training"] + 1000 == 2 * 3 + 1000
 
 
 def test_json_round_trip(linear_result):
@@ -208,19 +206,16 @@ def test_sobol_indices(linear_result):
     assert dict(linear_result.importance) == {}  # Sobol indices are not importance factors
 
 
-def test_sobol_indices_equal_chaospy_sens_m():
-    """The coefficient formula used by the back-end agrees with chaospy.Sens_m."""
-    space = ParameterSpace({"a": lognormal(10, 2), "b": lognormal(2.5, 0.25)})
-    problem = ReliabilityProblem(space, FunctionLimitState(lambda a, b: a - b**2, ["a", "b"]))
-    res = robustrel.analyze(problem, "chaospy-pce", seed=0, order=3, n_surrogate_samples=1000)
-    dist = chaospy.Iid(chaospy.Normal(0, 1), 2)
-    expansion = chaospy.generate_expansion(3, dist, normed=True)
-    u = np.random.default_rng(0).standard_normal((2, 40))
-    approx, coef = chaospy.fit_regression(expansion, u, problem.g_u(u.T)[:, 0], retall=1)
-    assert np.allclose(_first_order_sobol(expansion, coef), chaospy.Sens_m(approx, dist),
-                       atol=1e-8)
-    sobol = res.diagnostics["sobol_first_order"]  # var(a) = 4 against var(b**2) ~ 1.6
-    assert 0 < sum(sobol.values()) <= 1 + 1e-9 and sobol["a"] > sobol["b"] > 0
+def test_sobol_indices_of_a_quadratic_are_exact():
+    """g = u1 + u2^2 in standard normals: var(u1) = 1 and var(u2^2) = 2, so the first-order
+    indices are 1/3 and 2/3, which a degree-2 expansion reproduces exactly."""
+    space = ParameterSpace({"u1": normal(0.0, 1.0), "u2": normal(0.0, 1.0)})
+    problem = ReliabilityProblem(space, FunctionLimitState(lambda u1, u2: 4.0 - u1 - u2**2,
+                                                           ["u1", "u2"]))
+    res = robustrel.analyze(problem, "chaospy-pce", seed=0, order=2, n_surrogate_samples=1000)
+    sobol = res.diagnostics["sobol_first_order"]
+    assert sobol["u1"] == pytest.approx(1.0 / 3.0, abs=1e-8)
+    assert sobol["u2"] == pytest.approx(2.0 / 3.0, abs=1e-8)
 
 
 def test_ci_message_and_no_design_points(linear_result):

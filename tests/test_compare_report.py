@@ -64,6 +64,7 @@ def test_compare_keeps_every_row_and_flags_honestly(tmp_path):
     assert any(f.suffix == ".png" and f.stat().st_size > 1000 for f in files)
 
 
+@pytest.mark.slow  # a command-line subprocess
 def test_cli_backends_json(tmp_path):
     out = tmp_path / "b.json"
     subprocess.run([sys.executable, "-m", "robustrel", "backends", "--json", str(out)],
@@ -78,6 +79,7 @@ def test_cli_backends_json(tmp_path):
     assert form["plugin"] == "form_sorm" and "design_point" in form["capabilities"]
 
 
+@pytest.mark.slow  # a command-line subprocess
 def test_cli_compare_json(tmp_path):
     out = tmp_path / "c.json"
     proc = subprocess.run(

@@ -391,7 +391,8 @@ def test_component_flat_at_the_mean_is_searched_from_one_sigma_out():
 
 def test_one_overshooting_tangent_plane_does_not_drop_a_design_point_in_the_window():
     # 'wavy' decreases monotonically to its root at beta 3.067 (inside 1 + window), but its
-    # tangent plane at one iterate points to beta 15.8 (review of issue 5's early stops)
+    # tangent plane at one iterate points to beta 15.8 (a counterexample to stopping a search
+    # at the first far plane)
     space = ParameterSpace({"a": normal(0.0, 1.0), "b": normal(0.0, 1.0)})
     ls = FunctionLimitState(lambda a, b: np.column_stack([1.0 - b, 3.0 - a - 0.45 * np.sin(2 * a)]),
                             ["a", "b"], labels=["lin", "wavy"])

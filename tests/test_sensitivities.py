@@ -27,8 +27,8 @@ CASES = [
     ("sdof", "lqr", "stability", 1e-6),
     ("sdof", "phase", "rms_displacement", 1e-6),
     ("sdof", "kalman", "rms_control", 1e-6),
-    ("3dof", "accel_feedback_g200", "stability", 1e-4),
-    ("3dof", "accel_feedback_g5000", "rms_control", 1e-5),
+    pytest.param("3dof", "accel_feedback_g200", "stability", 1e-4, marks=pytest.mark.slow),
+    pytest.param("3dof", "accel_feedback_g5000", "rms_control", 1e-5, marks=pytest.mark.slow),
     ("12-story", "velocity", "stability", 1e-4),
 ]
 
@@ -66,8 +66,8 @@ def test_exact_gradient_in_u_space_and_counted_once():
     np.testing.assert_allclose(J, fd, rtol=1e-5, atol=1e-9)
 
 
-@pytest.mark.parametrize(("example", "controller"), [("sdof", "kalman"),
-                                                      ("3dof", "accel_feedback_g200")])
+@pytest.mark.parametrize(("example", "controller"), [
+    ("sdof", "kalman"), pytest.param("3dof", "accel_feedback_g200", marks=pytest.mark.slow)])
 def test_untracked_stability_gradient_matches_central_differences(example, controller):
     """Every eigenvalue's ``-Re lambda`` with its exact derivative, no tracking: the values
     are the eigenvalues' (their minimum is the series-system value), and each derivative

@@ -10,7 +10,9 @@ from scipy import stats
 import robustrel
 from robustrel.design import lqg
 from robustrel.examples import spencer1994 as sp
-from robustrel.reproduction import _match
+from robustrel.reproduction import match_design_points
+
+pytestmark = pytest.mark.slow  # the three-story building's analyses
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +26,7 @@ def test_table8_design_points_within_0p01(table8, controller):
     pub = sp.reference()["three_dof"]["table8_stability"][controller]
     names = sp.reference()["three_dof"]["importance_columns"]
     res = table8[controller]
-    matched, cosines = _match(pub["design_points"], res.design_points, names)
+    matched, cosines = match_design_points(pub["design_points"], res.design_points, names)
     for paper, dp, cos in zip(pub["design_points"], matched, cosines, strict=True):
         assert dp is not None and cos > 0.99, (paper, cos)
         beta = -stats.norm.ppf(dp.probability)
@@ -100,7 +102,7 @@ def test_rms_failure_of_gamma200_accel_loop_contains_its_likeliest_instability(t
     # must reach the RMS design point on the road to the third-mode instability (beta 2.247),
     # which a search from the mean misses (beta 3.325).  (The full bound, the Table 8 series
     # 1.34e-2, is missed by 5 %: the nested search does not look for the instability's second
-    # and third design points; docs/design-notes.md, known gaps.)
+    # and third design points: docs/architecture.md, known gaps.)
     res = robustrel.analyze(sp.threedof_problem("accel_feedback_g200", "rms_displacement"),
                             "sorm", seed=0)
     likeliest = max(dp.probability for dp in table8["accel_feedback_g200"].design_points)

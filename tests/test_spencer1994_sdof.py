@@ -62,7 +62,7 @@ def test_importance_factors_within_3_points(records, table, controller):
 
 
 def test_form_sorm_needs_a_median_of_at_most_40_evaluations(records):
-    # issue 5: every limit-state point counted, gradients (one each) and Hessians included
+    # every limit-state point counted, gradients (one each) and Hessians included
     counts = [r.n_evaluations for r in records if r.quantity == "beta" and r.table in "456"]
     assert len(counts) == 9
     assert float(np.median(counts)) <= 40, counts
@@ -102,6 +102,7 @@ def test_mean_is_not_in_failure_and_design_point_fails():
     assert np.allclose(dp.u, dp.beta * dp.alpha, atol=1e-3)
 
 
+@pytest.mark.slow  # a command-line subprocess
 def test_cli_json_records(tmp_path):
     out = tmp_path / "sdof.json"
     proc = subprocess.run([sys.executable, "-m", "robustrel", "reproduce", "spencer1994-sdof",
@@ -130,9 +131,9 @@ def test_figures_4_and_5_written(tmp_path):
 
 
 def test_monte_carlo_rms_medians_follow_the_nominal_ordering():
-    from robustrel._figures import monte_carlo_rms
-
-    med = {c: np.median(monte_carlo_rms(sp.sdof_loop(c), sp.sdof_space(), "x", n_samples=2000))
+    space = sp.sdof_space()
+    _, x = space.sample(2000, np.random.default_rng(0))
+    med = {c: np.median(robustrel.rms(sp.sdof_loop(c), space.as_mapping(x), ["x"]))
            for c in sp.SDOF_CONTROLLERS}
     # Fig. 4: Kalman < phase-corrected < LQR, near the nominal values of Table 3
     assert med["kalman"] < med["phase"] < med["lqr"]
