@@ -43,8 +43,11 @@ class ModeTracker:
     ``max_move`` times its distance to the nearest eigenvalue of another cluster (so that the
     matching between clusters is unambiguous); otherwise the step is halved.  Moves are
     measured from a prediction by the derivatives along the path, eigenvalues of a cluster that
-    nearly coincide taking their mean derivative (:meth:`_near_mean`).  Written here:
-    neither NumPy nor SciPy tracks eigenvalues.
+    nearly coincide taking their mean derivative (:func:`_separations_and_mean`).  Each path is
+    followed on its own (:meth:`_follow`): a design-point search asks for one point at a time,
+    and at the size of a loop's spectrum the bookkeeping of a step costs less in plain Python
+    than in NumPy calls on small arrays.  Written here: neither NumPy nor SciPy tracks
+    eigenvalues.
 
     Parameters
     ----------
@@ -84,49 +87,6 @@ class ModeTracker:
         return (np.broadcast_to(self.eigenvalues, (n_samples, self.n)).copy(),
                 np.broadcast_to(self._label0, (n_samples, self.n)).copy())
 
-    @staticmethod
-    def _match(prev: np.ndarray, lab_prev: np.ndarray, new: np.ndarray,
-               pred: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Labels of the new eigenvalues (N, n), the index of the previous eigenvalue each one
-        continues, and the largest distance from its predicted position relative to the
-        previous eigenvalue's separation from the other clusters.
-
-        The matching is greedy over the distances between new eigenvalues and predictions,
-        nearest pair first (:func:`_greedy`); where every new eigenvalue and its nearest
-        prediction are each other's nearest (the rule) that is the permutation of nearest
-        neighbours, found for the whole batch at once.
-        """
-        n = prev.shape[1]
-        D = np.abs(new[:, :, None] - pred[:, None, :])  # (N, new i, prev j)
-        src = D.argmin(axis=2)  # (N, i)
-        mutual = (np.take_along_axis(D.argmin(axis=1), src, axis=1)
-                  == np.arange(n)[None, :]).all(axis=1)
-        for r in np.flatnonzero(~mutual):
-            src[r] = _greedy(D[r])
-        other = lab_prev[:, :, None] != lab_prev[:, None, :]
-        P = np.abs(prev[:, :, None] - prev[:, None, :])
-        sep = np.where(other, P, np.inf).min(axis=2)  # (N, prev j)
-        moved = np.take_along_axis(D, src[:, :, None], axis=2)[:, :, 0]
-        ratio = _relative_move(moved, np.take_along_axis(sep, src, axis=1)).max(axis=1)
-        return np.take_along_axis(lab_prev, src, axis=1), src, ratio
-
-    @staticmethod
-    def _near_mean(lam: np.ndarray, lab: np.ndarray, vel: np.ndarray) -> np.ndarray:
-        """The predictor velocities (N, n) with each eigenvalue's replaced by the mean over
-        the eigenvalues of its cluster nearer to it than the cluster is to any other (itself
-        included).  Nearly coincident eigenvalues have individual derivatives of the order of
-        the inverse of their distance, valid only within about that distance, while their mean
-        (a trace over the group) is as smooth as the matrix: a step predicted by the
-        individual derivatives would be rejected down to the pair's own distance, one by the
-        mean moves the group as a whole, and the matching within a cluster does not matter."""
-        P = np.abs(lam[..., :, None] - lam[..., None, :])
-        same = lab[..., :, None] == lab[..., None, :]
-        sep = np.where(same, np.inf, P).min(axis=-1)
-        near = same & (P < np.minimum(sep[..., :, None], sep[..., None, :]))
-        near |= np.eye(lam.shape[-1], dtype=bool)  # (itself even where a cluster touches)
-        w = near.astype(float)
-        return np.einsum("...ij,...j->...i", w, vel) / w.sum(axis=-1)
-
     def track(self, matrices_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
               start: tuple[np.ndarray, np.ndarray], velocity: np.ndarray | None = None,
               first: np.ndarray | None = None
@@ -162,107 +122,120 @@ class ModeTracker:
             (:class:`~robustrel._stability.TrackedModes` starts later paths from such a point
             only when it is close by).
         """
-        paths = _Paths(start, velocity, first)
-        if velocity is not None:
-            paths.vel = self._near_mean(paths.lam, paths.lab, paths.vel)
-        while paths.index.size:
-            t_try = np.minimum(1.0, paths.t + paths.step)
-            new = paths.eigenvalues_at(matrices_at, t_try)
-            dt = (t_try - paths.t)[:, None]
-            labels, src, ratio = self._match(paths.lam, paths.lab, new, paths.lam + paths.vel * dt)
-            clear = ratio <= self.max_move
-            ok = clear | (paths.halvings >= self.max_halvings)
-            vel = self._near_mean(new, labels,
-                                  (new - np.take_along_axis(paths.lam, src, axis=1)) / dt)
-            paths.advance(ok, ok & ~clear, t_try, new, labels, vel)
-        out = np.full((len(paths.lam_end), self.n_clusters), -np.inf)
+        lam0, lab0 = np.asarray(start[0], dtype=complex), np.asarray(start[1])
+        N = len(lam0)
+        vel0 = (np.zeros_like(lam0) if velocity is None
+                else np.asarray(velocity, dtype=complex))
+        lam_end, lab_end = np.empty_like(lam0), np.empty_like(lab0)
+        forced = np.zeros(N, dtype=bool)
+        solves = 0
+        for k in range(N):
+            index = np.array([k])
+
+            def path(t: float, index: np.ndarray = index) -> np.ndarray:
+                return matrices_at(index, np.array([t]))[0]
+
+            lam_end[k], lab_end[k], n_k, forced[k] = self._follow(
+                path, lam0[k], lab0[k], vel0[k], None if first is None else first[k])
+            solves += n_k
+        out = np.full((N, self.n_clusters), -np.inf)
         for c in range(self.n_clusters):
-            out[:, c] = np.where(paths.lab_end == c, paths.lam_end.real, -np.inf).max(axis=1)
-        return out, paths.lam_end, paths.lab_end, paths.solves, paths.forced
+            out[:, c] = np.where(lab_end == c, lam_end.real, -np.inf).max(axis=1)
+        return out, lam_end, lab_end, solves, forced
+
+    def _follow(self, matrix_at: Callable[[float], np.ndarray], lam: np.ndarray,
+                lab: np.ndarray, vel: np.ndarray, end: np.ndarray | None
+                ) -> tuple[np.ndarray, np.ndarray, int, bool]:
+        """One path: the eigenvalues and labels at ``t = 1``, the eigenvalue problems solved
+        and whether a step was forced.  ``matrix_at(t)`` is the path's matrix, ``end`` its
+        eigenvalues at ``t = 1`` when known."""
+        t, step, halvings, solves, forced = 0.0, 1.0, 0, 0, False
+        unused = end is not None  # the end's eigenvalues count as a solve when first used
+        sep, vel = _separations_and_mean(lam, lab, vel)
+        while t < 1.0:
+            t_try = min(1.0, t + step)
+            if end is not None and t_try >= 1.0:
+                new = np.asarray(end, dtype=complex)
+                solves, unused = solves + int(unused), False
+            else:
+                new = np.linalg.eigvals(matrix_at(t_try))
+                solves += 1
+            dt = t_try - t
+            labels, src, ratio = _greedy_match(lab, sep, new, lam + vel * dt)
+            clear = ratio <= self.max_move
+            if clear or halvings >= self.max_halvings:
+                forced = forced or not clear
+                vel = (new - lam[src]) / dt
+                lam, lab = new.astype(complex), labels
+                t, step = t_try, min(2.0 * step, 1.0)
+                if t < 1.0:
+                    sep, vel = _separations_and_mean(lam, lab, vel)
+            else:
+                step *= 0.5
+                halvings += 1
+        return lam, lab, solves, forced
 
 
-def _greedy(D: np.ndarray) -> list[int]:
-    """The greedy matching of one path: for each new eigenvalue ``i`` the previous one
-    ``j`` it continues, taking the pairs of the distance table ``D`` (n, n) nearest first
-    (ties in row-major order), each row and column once.  In plain Python over the sorted
-    distances: at the size of a loop's spectrum NumPy's per-call cost would dominate."""
-    n = len(D)
-    src, free_i, free_j, left = [0] * n, [True] * n, [True] * n, n
-    for flat in np.argsort(D, axis=None, kind="stable").tolist():
-        i, j = divmod(flat, n)
-        if free_i[i] and free_j[j]:
-            free_i[i] = free_j[j] = False
-            src[i] = j
-            left -= 1
-            if not left:
-                break
-    return src
+def _separations_and_mean(lam: np.ndarray, lab: np.ndarray, vel: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """The distance (n,) of each eigenvalue of one path to the nearest one of another
+    cluster, and the predictor velocities with each eigenvalue's replaced by the mean over the
+    eigenvalues of its cluster nearer to it than the cluster is to any other (itself
+    included).  Nearly coincident eigenvalues have individual derivatives of the order of the
+    inverse of their distance, valid only within about that distance, while their mean (a
+    trace over the group) is as smooth as the matrix: a step predicted by the individual
+    derivatives would be rejected down to the pair's own distance, one by the mean moves the
+    group as a whole, and the matching within a cluster does not matter."""
+    P = np.abs(lam[:, None] - lam[None, :])
+    same = lab[:, None] == lab[None, :]
+    sep = np.where(same, np.inf, P).min(axis=1)
+    near = same & (P < np.minimum(sep[:, None], sep[None, :]))
+    np.fill_diagonal(near, True)  # (itself even where a cluster touches)
+    if np.count_nonzero(near) == len(lam):  # every eigenvalue near itself only (the rule)
+        return sep, vel
+    w = near.astype(float)
+    return sep, (w @ vel) / w.sum(axis=1)
 
 
-def _relative_move(d: np.ndarray, sep: np.ndarray) -> np.ndarray:
-    """An eigenvalue's move ``d`` relative to its separation ``sep`` from the other clusters:
-    0 where it has no other cluster (``sep`` infinite), or where clusters coincide (``sep``
-    0) and nothing moved; infinite where they coincide and it moved."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(np.isfinite(sep),
-                        np.where(sep > 0, d / sep, np.where(d > 0, np.inf, 0.0)), 0.0)
+def _greedy_match(lab_prev: np.ndarray, sep: np.ndarray, new: np.ndarray, pred: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Labels of the new eigenvalues of one path, the index of the previous eigenvalue each
+    continues, and the largest distance from its prediction relative to the previous
+    eigenvalue's separation ``sep`` from the other clusters.
 
-
-class _Paths:
-    """A batch of continuation paths: the paths still going (their sample ``index``, and at
-    their last accepted ``t`` the eigenvalues, labels and velocities, with the next step and
-    the halvings so far), the end states of those done, the forced ones, and the solves."""
-
-    def __init__(self, start: tuple[np.ndarray, np.ndarray], velocity: np.ndarray | None,
-                 first: np.ndarray | None) -> None:
-        self.lam, self.lab = np.array(start[0], dtype=complex), np.array(start[1])
-        N = len(self.lam)
-        self.vel = (np.zeros_like(self.lam) if velocity is None
-                    else np.array(velocity, dtype=complex))
-        self.index = np.arange(N)
-        self.t, self.step = np.zeros(N), np.ones(N)
-        self.halvings = np.zeros(N, dtype=int)
-        self.lam_end, self.lab_end = self.lam.copy(), self.lab.copy()
-        self.forced = np.zeros(N, dtype=bool)
-        self.solves = 0
-        self.first = None if first is None else np.asarray(first, dtype=complex)
-        self.unused = np.ones(N, dtype=bool)  # (with first) counted as a solve when first used
-
-    def eigenvalues_at(self, matrices_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                       t_try: np.ndarray) -> np.ndarray:
-        """The eigenvalues of the paths still going at ``t_try``: solved, or at ``t = 1``
-        those handed over (counted once per path)."""
-        index = self.index
-        if self.first is None:
-            self.solves += len(index)
-            return np.linalg.eigvals(matrices_at(index, t_try))
-        end = t_try >= 1.0
-        lam = np.empty((len(index), self.lam.shape[1]), dtype=complex)
-        lam[end] = self.first[index[end]]
-        if not end.all():
-            lam[~end] = np.linalg.eigvals(matrices_at(index[~end], t_try[~end]))
-        self.solves += int((~end).sum() + self.unused[index[end]].sum())
-        self.unused[index[end]] = False
-        return lam
-
-    def advance(self, ok: np.ndarray, forced: np.ndarray, t_try: np.ndarray, lam: np.ndarray,
-                lab: np.ndarray, vel: np.ndarray) -> None:
-        """Accept the steps ``ok`` (to ``t_try``, with their eigenvalues, labels and
-        velocities; ``forced`` those accepted only because the halvings ran out), halve the
-        others, and set aside the paths that reached ``t = 1``."""
-        self.forced[self.index[forced]] = True
-        keep = ok[:, None]
-        self.lam = np.where(keep, lam, self.lam)
-        self.lab = np.where(keep, lab, self.lab)
-        self.vel = np.where(keep, vel, self.vel)
-        self.t = np.where(ok, t_try, self.t)
-        self.step = np.where(ok, np.minimum(2.0 * self.step, 1.0), 0.5 * self.step)
-        self.halvings = self.halvings + ~ok
-        done = self.t >= 1.0
-        if done.any():
-            self.lam_end[self.index[done]] = self.lam[done]
-            self.lab_end[self.index[done]] = self.lab[done]
-            going = ~done
-            self.index, self.t, self.step = self.index[going], self.t[going], self.step[going]
-            self.halvings = self.halvings[going]
-            self.lam, self.lab, self.vel = self.lam[going], self.lab[going], self.vel[going]
+    The matching is greedy over the distances between new eigenvalues and predictions, nearest
+    pair first (ties in row-major order), each eigenvalue once; in plain Python over the sorted
+    distances.  A move relative to an infinite separation (no other cluster) is 0; where
+    clusters coincide (separation 0) it is 0 if nothing moved, infinite otherwise.
+    """
+    n = len(new)
+    D = np.abs(new[:, None] - pred[None, :])
+    seps, inf = sep.tolist(), float("inf")
+    nearest = D.argmin(axis=1)
+    if (D.argmin(axis=0)[nearest] == np.arange(n)).all():
+        # every new eigenvalue and its nearest prediction are each other's nearest (the
+        # rule): the greedy matching is that permutation
+        pairs = list(enumerate(nearest.tolist()))
+    else:
+        pairs = []
+        free_i, free_j = [True] * n, [True] * n
+        for flat in np.argsort(D, axis=None, kind="stable").tolist():
+            i, j = divmod(flat, n)
+            if free_i[i] and free_j[j]:
+                free_i[i] = free_j[j] = False
+                pairs.append((i, j))
+                if len(pairs) == n:
+                    break
+    src = [0] * n
+    worst = 0.0
+    moves = D.tolist()
+    for i, j in pairs:
+        src[i] = j
+        s_j, d_ij = seps[j], moves[i][j]
+        if s_j != inf:
+            if s_j > 0:
+                worst = max(worst, d_ij / s_j)
+            elif d_ij > 0:
+                worst = inf
+    source = np.array(src)
+    return lab_prev[source], source, worst

@@ -147,6 +147,14 @@ class ParameterSpace:
         # all marginals normal: x = loc + scale z, and d x / d z is constant
         parts = np.array([_norm_parts(items[i].distribution) for i in rand]) if normal else None
         object.__setattr__(self, "_normal_parts", parts)
+        linear = None
+        if parts is not None:
+            linear = np.zeros((len(items), n_r))
+            linear[rand, np.arange(n_r)] = parts[:, 1]
+            if chol is not None:
+                linear = linear @ chol
+            linear.setflags(write=False)
+        object.__setattr__(self, "_linear_jacobian", linear)
         # the moments, once: a frozen scipy distribution's mean() costs tens of microseconds,
         # and every (nested) problem built on the space reads them
         object.__setattr__(self, "_means", np.array([p.mean for p in items]))
@@ -271,6 +279,12 @@ class ParameterSpace:
             return z
         return np.linalg.solve(self._cholesky, z.T).T
 
+    @property
+    def linear_jacobian(self) -> np.ndarray | None:
+        """``d x / d u`` (n_parameters, n_random) where the map from u to x is linear (every
+        marginal normal, with or without correlation), read only; None otherwise."""
+        return self._linear_jacobian  # type: ignore[attr-defined, no-any-return]
+
     def jacobian_x_u(self, u: Any, x: np.ndarray | None = None) -> np.ndarray:
         """d x / d u at points u, shape (N, n_parameters, n_random) (zero rows for fixed ones);
         ``x = to_physical(u)`` when the caller has it.
@@ -283,13 +297,8 @@ class ParameterSpace:
             ``to_physical(u)``, when the caller has it.
         """
         u = self._as_u(u)
-        parts = self._normal_parts  # type: ignore[attr-defined]
-        if parts is not None:
-            dxdz = np.zeros((self.n_parameters, self.n_random))
-            dxdz[self._random_index, np.arange(self.n_random)] = parts[:, 1]  # type: ignore[attr-defined]
-            if self._cholesky is not None:
-                dxdz = dxdz @ self._cholesky
-            return np.broadcast_to(dxdz, (u.shape[0], *dxdz.shape))
+        if self.linear_jacobian is not None:
+            return np.broadcast_to(self.linear_jacobian, (u.shape[0], *self.linear_jacobian.shape))
         z = u if self._cholesky is None else u @ self._cholesky.T
         dxdz = np.zeros((u.shape[0], self.n_parameters, self.n_random))
         if x is None:

@@ -48,9 +48,11 @@ class ReliabilityProblem:
                                        repr=False)
     #: The limit state's evaluator for this problem object (set in __post_init__).
     evaluator: LimitStateEvaluator = field(init=False, compare=False, repr=False)
-    #: Positions in the space of the random parameters the limit state reads, and their
-    #: positions among the limit state's parameters (set in __post_init__).
-    _read: tuple[np.ndarray, np.ndarray] = field(init=False, compare=False, repr=False)
+    #: Positions in the space of the random parameters the limit state reads, their
+    #: positions among the limit state's parameters, and their rows of d x / d u where that is
+    #: constant (set in __post_init__).
+    _read: tuple[np.ndarray, np.ndarray, np.ndarray | None] = field(init=False, compare=False,
+                                                                    repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.space, ParameterSpace):
@@ -69,8 +71,10 @@ class ReliabilityProblem:
         random = set(self.space.random_names)
         in_space = [self.space.names.index(n) for n in read if n in random]
         in_ls = [i for i, n in enumerate(read) if n in random]
+        linear = self.space.linear_jacobian
         object.__setattr__(self, "_read", (np.array(in_space, dtype=int),
-                                           np.array(in_ls, dtype=int)))
+                                           np.array(in_ls, dtype=int),
+                                           None if linear is None else linear[in_space]))
         self.limit_state.check(self.nominal)
         object.__setattr__(self, "evaluator",
                            self.limit_state.evaluator(self.nominal, self.counter))
@@ -213,9 +217,10 @@ class ReliabilityProblem:
     def _to_u(self, G: np.ndarray, u: np.ndarray, x: np.ndarray) -> np.ndarray:
         """Derivatives (N, m, len(parameter_names)) in physical parameters to u-space (only
         the random parameters read contribute)."""
-        in_space, in_ls = self._read
-        dxdu = self.space.jacobian_x_u(u, x)[:, in_space, :]  # (N or 1, read random, n_random)
-        return G[:, :, in_ls] @ dxdu
+        in_space, in_ls, linear = self._read
+        if linear is not None:  # (read random, n_random), the same at every point
+            return G[:, :, in_ls] @ linear
+        return G[:, :, in_ls] @ self.space.jacobian_x_u(u, x)[:, in_space, :]
 
     def gradient_u(self, u: Any, *, step: float = 1e-5,
                    components: Any = None) -> tuple[np.ndarray, np.ndarray]:

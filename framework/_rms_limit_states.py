@@ -162,7 +162,8 @@ class RMSResponse(LoopLimitState):
             ok = lam.real.max(axis=1) < 0
             s = finite[ok]
             if s.size:
-                pieces = (Q[s], c[s], dA[:, s], dQ[:, s], dc[:, s])
+                pick = slice(None) if s.size == N else s  # (no copies when every point is)
+                pieces = (Q[pick], c[pick], dA[:, pick], dQ[:, pick], dc[:, pick])
                 if scaling is None or scaling.shape != (A.shape[1],):
                     scaling = _balancing(A[s].mean(axis=0))
                 v, dv, good = modal_variance_gradient(lam[ok], V[ok], *pieces, scaling=scaling)

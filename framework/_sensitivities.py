@@ -130,12 +130,17 @@ def eigenvalue_derivatives(lam: np.ndarray, V: np.ndarray,
     (N, n, P) complex array
     """
     W = np.linalg.inv(V)
-    out = np.empty((*lam.shape, len(dA)), dtype=complex)
-    for p, d in enumerate(dA):
-        rows = np.flatnonzero(np.any(d != 0, axis=(0, 2)))
-        WdA = W[:, :, rows] @ d[:, rows, :]  # (N, n, n), BLAS
-        out[:, :, p] = np.einsum("bkl,blk->bk", WdA, V)
-    return out
+    dA = np.asarray(dA)  # (P, N, n, n)
+    if not len(dA):
+        return np.zeros((*lam.shape, 0), dtype=complex)
+    # each parameter's rows of dA/dp that are not zero anywhere in the batch, nonzero ones
+    # first, as many per parameter as the widest needs (the others' extra rows are zero rows)
+    nonzero = np.any(dA != 0, axis=(1, 3))  # (P, n)
+    width = max(int(nonzero.sum(axis=1).max()), 1)
+    rows = np.argsort(~nonzero, axis=1, kind="stable")[:, :width]  # (P, R)
+    dA_rows = dA[np.arange(len(dA))[:, None], :, rows]  # (P, R, N, n): row r of dA_p
+    dAV = (dA_rows[:, :, :, None, :] @ V)[:, :, :, 0, :]  # (P, R, N, n): (dA_p V)_rk
+    return np.einsum("bkpr,prbk->bkp", W[:, :, rows], dAV).astype(complex, copy=False)
 
 
 def rms_variance_derivatives(A: np.ndarray, X: np.ndarray, c: np.ndarray,
