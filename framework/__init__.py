@@ -23,7 +23,12 @@ from ._distributions import (
     truncated_normal,
     uniform,
 )
-from ._limit_states import FunctionLimitState, LimitState
+from ._limit_states import (
+    EvaluationCounter,
+    FunctionLimitState,
+    LimitState,
+    LimitStateEvaluator,
+)
 from ._parameters import Parameter, ParameterSpace
 from ._problem import ReliabilityProblem
 from ._response import rms
@@ -49,9 +54,11 @@ __all__ = [
     "Controller",
     "Delay",
     "DesignPoint",
+    "EvaluationCounter",
     "FunctionLimitState",
     "LTIController",
     "LimitState",
+    "LimitStateEvaluator",
     "ModelError",
     "Parameter",
     "ParameterSpace",

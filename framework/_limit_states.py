@@ -263,23 +263,55 @@ class LimitStateEvaluator:
         return self.limit_state.component_labels
 
     def evaluate(self, p: Batch) -> np.ndarray:
-        """Component values (N, m): see :meth:`LimitState.evaluate`."""
+        """Component values (N, m): see :meth:`LimitState.evaluate`.
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
         return self.limit_state.evaluate(p)
 
     def evaluate_system(self, p: Batch) -> np.ndarray:
-        """Series-system values (N,): see :meth:`LimitState.evaluate_system`."""
+        """Series-system values (N,): see :meth:`LimitState.evaluate_system`.
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
         return self.limit_state.evaluate_system(p)
 
     def gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
-        """Values and exact derivatives: see :meth:`LimitState.gradient`."""
+        """Values and exact derivatives: see :meth:`LimitState.gradient`.
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
         return self.limit_state.gradient(p)
 
     def untracked_gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
-        """Untracked functions and their derivatives: see :meth:`LimitState.untracked_gradient`."""
+        """Untracked functions and their derivatives: see :meth:`LimitState.untracked_gradient`.
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
         return self.limit_state.untracked_gradient(p)
 
     def describe(self, p: Batch, component: int) -> dict[str, Any]:
-        """Facts about a component at one point: see :meth:`LimitState.describe`."""
+        """Facts about a component at one point: see :meth:`LimitState.describe`.
+
+        Parameters
+        ----------
+        p : mapping name -> (1,) array
+            The point.
+        component : int
+            The component described.
+        """
         return self.limit_state.describe(p, component)
 
 
