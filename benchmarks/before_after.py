@@ -56,7 +56,7 @@ def shadow(tree: Path, folder: Path) -> Path:
 
 
 def cli_module(tree: Path) -> str:
-    """The module of the command line in ``tree`` (renamed private at one point)."""
+    """The module of the command line in ``tree``."""
     return "robustrel._cli" if (tree / "framework" / "_cli.py").exists() else "robustrel.cli"
 
 

@@ -1,5 +1,5 @@
 """``python -m robustrel``: the ``robustrel`` command line."""
 
-from ._cli import main
+from .cli import main
 
 raise SystemExit(main())

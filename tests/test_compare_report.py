@@ -10,6 +10,7 @@ import pytest
 
 import robustrel
 import robustrel.plugin
+from robustrel.cli import main
 from robustrel.compare import compare
 from robustrel.examples import spencer1994 as sp
 from robustrel.plugin import Backend, Capabilities
@@ -64,11 +65,10 @@ def test_compare_keeps_every_row_and_flags_honestly(tmp_path):
     assert any(f.suffix == ".png" and f.stat().st_size > 1000 for f in files)
 
 
-@pytest.mark.slow  # a command-line subprocess
-def test_cli_backends_json(tmp_path):
+def test_cli_backends_json(tmp_path, capsys):
     out = tmp_path / "b.json"
-    subprocess.run([sys.executable, "-m", "robustrel", "backends", "--json", str(out)],
-                   check=True, capture_output=True, text=True)
+    assert main(["backends", "--json", str(out)]) == 0
+    assert "form" in capsys.readouterr().out
     data = json.loads(out.read_text())
     names = {d["name"] for d in data}
     assert {"form", "sorm", "mcs", "is"} <= names

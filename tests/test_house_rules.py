@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: The modules whose names users and plugin writers import.
 PUBLIC_MODULES = ("robustrel", "robustrel.plugin", "robustrel.testing", "robustrel.design",
                   "robustrel.compare", "robustrel.report", "robustrel.reproduction",
-                  "robustrel.registry", "robustrel.hookspecs", "robustrel.errors",
+                  "robustrel.registry", "robustrel.hookspecs", "robustrel.errors", "robustrel.cli",
                   "robustrel.examples.spencer1994")
 
 

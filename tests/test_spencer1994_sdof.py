@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 import robustrel
+from robustrel.cli import main
 from robustrel.examples import spencer1994 as sp
 from robustrel.reproduction import reproduce_sdof
 
@@ -102,12 +101,10 @@ def test_mean_is_not_in_failure_and_design_point_fails():
     assert np.allclose(dp.u, dp.beta * dp.alpha, atol=1e-3)
 
 
-@pytest.mark.slow  # a command-line subprocess
-def test_cli_json_records(tmp_path):
+def test_cli_json_records(tmp_path, capsys):
     out = tmp_path / "sdof.json"
-    proc = subprocess.run([sys.executable, "-m", "robustrel", "reproduce", "spencer1994-sdof",
-                           "--json", str(out)], capture_output=True, text=True, check=True)
-    assert "Table 4" in proc.stdout
+    assert main(["reproduce", "spencer1994-sdof", "--json", str(out)]) == 0
+    assert "Table 4" in capsys.readouterr().out
     data = json.loads(out.read_text())
     assert len(data) == 12 + 3 * 3 * 6
     kal = next(d for d in data if d["table"] == "4" and d["controller"] == "kalman"

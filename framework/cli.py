@@ -1,4 +1,7 @@
-"""The ``robustrel`` command line: reproduce the paper, list back-ends."""
+"""The ``robustrel`` command line: reproduce the paper, compare back-ends, list them.
+
+``main(argv)`` runs it from Python as the console script does.
+"""
 
 from __future__ import annotations
 
@@ -143,7 +146,18 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``robustrel`` console script."""
+    """Entry point of the ``robustrel`` console script.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (``sys.argv[1:]`` by default).
+
+    Returns
+    -------
+    int
+        The exit status: 0, or 2 after an error of robustrel's (its message on standard error).
+    """
     args = _parser().parse_args(argv)
     try:
         return int(args.func(args))
