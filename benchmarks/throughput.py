@@ -118,7 +118,7 @@ def measure_kernel(controller: str, kernel: str, n: int, loop_n: int, repeat: in
         raise RuntimeError(f"{kernel}/{controller}: loop and batch disagree")
     rec = {"kernel": kernel, "n_states": int(A.shape[1]), "n_samples": int(n),
            "batched_per_s": n / batched, "loop_per_s": len(sub) / looped,
-           "bare_eigvals_per_s": n / bare, "threads": rr.linalg.threads(),
+           "bare_eigvals_per_s": n / bare, "threads": kernel_threads(),
            "batched_single_thread_per_s": n / batched_1}
     rec["ratio_to_bare"] = rec["batched_per_s"] / rec["bare_eigvals_per_s"]
     rec["ratio_to_loop"] = rec["batched_per_s"] / rec["loop_per_s"]
@@ -127,6 +127,11 @@ def measure_kernel(controller: str, kernel: str, n: int, loop_n: int, repeat: in
     rec["single_thread_ratio_to_loop"] = (rec["batched_single_thread_per_s"]
                                           / rec["loop_per_s"])
     return rec
+
+
+def kernel_threads() -> int:
+    """The threads robustrel's batched kernels run on: ``ROBUSTREL_THREADS``, else the CPUs."""
+    return int(os.environ.get("ROBUSTREL_THREADS") or os.cpu_count() or 1)
 
 
 @contextlib.contextmanager

@@ -547,3 +547,17 @@ def test_pilot_search_budget_domain_and_planes():
     none = pilot_search(prob, -np.abs(g0), J0, 3.0, free)
     assert not (none.failing or none.converged) and none.iterations == 0
     assert "safe side" in none.messages[0]
+
+
+def test_status_judges_design_points_within_the_back_ends_own_window():
+    from robustrel import DesignPoint
+    from robustrel.plugins.form_backend import FORMBackend
+
+    def point(beta, converged):
+        return DesignPoint(u=[beta, 0.0], x=[beta, 0.0], alpha=[1.0, 0.0], beta=beta,
+                           importance={"a": 1.0, "b": 0.0}, converged=converged)
+
+    points = [point(2.0, True), point(3.0, False)]  # an unconverged point 1.0 beyond the best
+    assert FORMBackend().status(points) == "not_converged"  # window 3: it matters
+    assert FORMBackend(window=0.5).status(points) == "converged"  # beyond a window of 0.5
+    assert FORMBackend().status([]) == "failed"
