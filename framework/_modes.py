@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 
 import numpy as np
 
@@ -43,11 +43,11 @@ class ModeTracker:
     ``max_move`` times its distance to the nearest eigenvalue of another cluster (so that the
     matching between clusters is unambiguous); otherwise the step is halved.  Moves are
     measured from a prediction by the derivatives along the path, eigenvalues of a cluster that
-    nearly coincide taking their mean derivative (:func:`_separations_and_mean`).  Each path is
-    followed on its own (:meth:`_follow`): a design-point search asks for one point at a time,
-    and at the size of a loop's spectrum the bookkeeping of a step costs less in plain Python
-    than in NumPy calls on small arrays.  Written here: neither NumPy nor SciPy tracks
-    eigenvalues.
+    nearly coincide taking their mean derivative (:func:`_separations_and_mean`).  Each path's
+    steps are decided on their own (:meth:`_follow`, plain Python over the path's spectrum: at
+    that size NumPy's per-call cost would dominate), while the matrices and eigenvalues of the
+    next tries of all the paths still going are assembled and solved together.  Written here:
+    neither NumPy nor SciPy tracks eigenvalues.
 
     Parameters
     ----------
@@ -126,31 +126,37 @@ class ModeTracker:
         N = len(lam0)
         vel0 = (np.zeros_like(lam0) if velocity is None
                 else np.asarray(velocity, dtype=complex))
-        lam_end, lab_end = np.empty_like(lam0), np.empty_like(lab0)
-        forced = np.zeros(N, dtype=bool)
-        solves = 0
-        for k in range(N):
-            index = np.array([k])
-
-            def path(t: float, index: np.ndarray = index) -> np.ndarray:
-                return matrices_at(index, np.array([t]))[0]
-
-            lam_end[k], lab_end[k], n_k, forced[k] = self._follow(
-                path, lam0[k], lab0[k], vel0[k], None if first is None else first[k])
-            solves += n_k
+        paths = {k: self._follow(lam0[k], lab0[k], vel0[k], None if first is None else first[k])
+                 for k in range(N)}
+        ends: dict[int, tuple[np.ndarray, np.ndarray, int, bool]] = {}
+        # every path asks for the eigenvalues at its next try; the tries of all the paths
+        # still going are assembled and solved together
+        asked = {k: _advance(path, None, k, ends) for k, path in paths.items()}
+        while True:
+            asked = {k: t for k, t in asked.items() if t is not None}
+            if not asked:
+                break
+            index = np.fromiter(asked, dtype=int, count=len(asked))
+            lam = np.linalg.eigvals(matrices_at(index, np.array(list(asked.values()))))
+            asked = {k: _advance(paths[k], lam_k, k, ends)
+                     for k, lam_k in zip(index.tolist(), lam, strict=True)}
+        lam_end = np.array([ends[k][0] for k in range(N)]).reshape(lam0.shape)
+        lab_end = np.array([ends[k][1] for k in range(N)]).reshape(lab0.shape)
+        forced = np.array([ends[k][3] for k in range(N)], dtype=bool)
         out = np.full((N, self.n_clusters), -np.inf)
         for c in range(self.n_clusters):
             out[:, c] = np.where(lab_end == c, lam_end.real, -np.inf).max(axis=1)
-        return out, lam_end, lab_end, solves, forced
+        return out, lam_end, lab_end, sum(ends[k][2] for k in range(N)), forced
 
-    def _follow(self, matrix_at: Callable[[float], np.ndarray], lam: np.ndarray,
-                lab: np.ndarray, vel: np.ndarray, end: np.ndarray | None
-                ) -> tuple[np.ndarray, np.ndarray, int, bool]:
-        """One path: the eigenvalues and labels at ``t = 1``, the eigenvalue problems solved
-        and whether a step was forced.  ``matrix_at(t)`` is the path's matrix, ``end`` its
-        eigenvalues at ``t = 1`` when known."""
+    def _follow(self, lam: np.ndarray, lab: np.ndarray, vel: np.ndarray,
+                end: np.ndarray | None
+                ) -> Generator[float, np.ndarray, tuple[np.ndarray, np.ndarray, int, bool]]:
+        """One path, as a generator: it yields each ``t`` whose eigenvalues it needs and is
+        sent them back, and returns the eigenvalues and labels at ``t = 1``, the eigenvalue
+        problems solved and whether a step was forced.  ``end`` holds the eigenvalues at
+        ``t = 1`` when they are known (counted as one solve, at their first use)."""
         t, step, halvings, solves, forced = 0.0, 1.0, 0, 0, False
-        unused = end is not None  # the end's eigenvalues count as a solve when first used
+        unused = end is not None
         sep, vel = _separations_and_mean(lam, lab, vel)
         while t < 1.0:
             t_try = min(1.0, t + step)
@@ -158,7 +164,7 @@ class ModeTracker:
                 new = np.asarray(end, dtype=complex)
                 solves, unused = solves + int(unused), False
             else:
-                new = np.linalg.eigvals(matrix_at(t_try))
+                new = yield t_try
                 solves += 1
             dt = t_try - t
             labels, src, ratio = _greedy_match(lab, sep, new, lam + vel * dt)
@@ -174,6 +180,18 @@ class ModeTracker:
                 step *= 0.5
                 halvings += 1
         return lam, lab, solves, forced
+
+
+def _advance(path: Generator[float, np.ndarray, tuple[np.ndarray, np.ndarray, int, bool]],
+             eigenvalues: np.ndarray | None, k: int,
+             ends: dict[int, tuple[np.ndarray, np.ndarray, int, bool]]) -> float | None:
+    """Send a path the eigenvalues it asked for (None to start it); the ``t`` it asks for
+    next, or None when it has reached ``t = 1`` (its end state then in ``ends[k]``)."""
+    try:
+        return path.send(eigenvalues)  # type: ignore[arg-type]
+    except StopIteration as done:
+        ends[k] = done.value
+        return None
 
 
 def _separations_and_mean(lam: np.ndarray, lab: np.ndarray, vel: np.ndarray
