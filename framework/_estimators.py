@@ -10,12 +10,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import stats
+from scipy import special, stats
 
 from . import _standard_normal as standard_normal
 from .errors import ModelError
 
-__all__ = ["beta_from_probability", "check_sampling_budget", "clopper_pearson", "empirical_cdf"]
+__all__ = ["beta_from_log_probability", "beta_from_probability", "check_sampling_budget", "clopper_pearson", "empirical_cdf"]
 
 
 def beta_from_probability(p: float) -> float:
@@ -31,6 +31,20 @@ def beta_from_probability(p: float) -> float:
     if p >= 1:
         return -math.inf
     return float(-standard_normal.ppf(p))
+
+
+def beta_from_log_probability(log_p: float) -> float:
+    """``-Phi^{-1}(exp(log_p))``: the index of a probability given by its logarithm, finite far
+    below the float range (``log_p = -804.6`` gives 40).
+
+    Parameters
+    ----------
+    log_p : float
+        Natural logarithm of a probability (``<= 0``).
+    """
+    if math.isnan(log_p) or log_p > 0:
+        raise ModelError(f"log_p must be a number <= 0, got {log_p!r}")
+    return float(-special.ndtri_exp(log_p))
 
 
 def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:

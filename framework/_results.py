@@ -15,6 +15,9 @@ from types import MappingProxyType
 from typing import Any
 
 import numpy as np
+from scipy import special
+
+from .errors import ResultError
 
 __all__ = ["STATUSES", "DesignPoint", "ReliabilityResult"]
 
@@ -151,6 +154,11 @@ class ReliabilityResult:
         One of :data:`STATUSES`.
     failure_probability, beta : float
         The system answer; ``beta = -Phi^{-1}(failure_probability)``.
+    log_probability : float
+        ``log(failure_probability)``, carried separately so that probabilities below the float
+        range (``beta`` beyond about 37.5) keep their value: there ``failure_probability`` is 0
+        and ``beta = -Phi^{-1}(exp(log_probability))`` stays finite.  Computed from the
+        probability (or from ``beta`` where the probability underflows) when not given.
     ci : (float, float) or None
         Confidence interval of the probability where it was sampled.
     n_evaluations : int
@@ -181,6 +189,7 @@ class ReliabilityResult:
     status: str
     failure_probability: float
     beta: float
+    log_probability: float | None = None
     ci: tuple[float, float] | None = None
     n_evaluations: int = 0
     elapsed_s: float = 0.0
@@ -206,6 +215,8 @@ class ReliabilityResult:
         object.__setattr__(self, "messages", tuple(self.messages))
         if self.ci is not None:
             object.__setattr__(self, "ci", (float(self.ci[0]), float(self.ci[1])))
+        object.__setattr__(self, "log_probability", _log_probability(self))
+        _validate(self)
 
     @property
     def ok(self) -> bool:
@@ -231,8 +242,9 @@ class ReliabilityResult:
         """Inverse of :meth:`to_dict`."""
         kw = dict(d)
         kw["design_points"] = tuple(DesignPoint.from_dict(p) for p in kw.get("design_points", ()))
-        for k in ("failure_probability", "beta"):
-            kw[k] = _unjson_float(kw[k])
+        for k in ("failure_probability", "beta", "log_probability"):
+            if k in kw:
+                kw[k] = _unjson_float(kw[k])
         if kw.get("ci") is not None:
             kw["ci"] = tuple(_unjson_float(v) for v in kw["ci"])
         for k in ("approximations", "options", "diagnostics", "importance", "cdf"):
@@ -257,3 +269,51 @@ class ReliabilityResult:
             row.update({f"importance_{k}": v for k, v in dp.importance.items()})
             rows.append(row)
         return pd.DataFrame(rows)
+
+
+#: Largest accepted difference between ``beta`` and ``-Phi^{-1}(p)`` (relative, at least 1).
+BETA_CONSISTENCY = 1e-6
+
+
+def _log_probability(r: ReliabilityResult) -> float:
+    """``log p`` as given, or from ``p`` (from ``beta`` where ``p`` underflows)."""
+    p, lp = r.failure_probability, r.log_probability
+    if lp is not None:
+        return float(lp)
+    if math.isnan(p):
+        return math.nan
+    if p > 0:
+        return math.log(p)
+    return float(special.log_ndtr(-r.beta)) if math.isfinite(r.beta) else -math.inf
+
+
+def _validate(r: ReliabilityResult) -> None:
+    """Raise :class:`ResultError` unless the answer is a probability whose index, logarithm
+    and interval agree with it (NaN only when the status is ``failed``)."""
+    p, b, lp = r.failure_probability, r.beta, r.log_probability
+    where = f"result of {r.backend or 'a back-end'!r} ({r.method or 'no method'})"
+    if math.isnan(p) or math.isnan(b):
+        if r.status != "failed":
+            raise ResultError(f"{where}: probability {p} / beta {b} is NaN with status "
+                              f"{r.status!r}; NaN is allowed only with status 'failed'")
+        return
+    if not 0.0 <= p <= 1.0:
+        raise ResultError(f"{where}: failure probability {p!r} is not in [0, 1]")
+    if not lp <= 1e-12 or (p > 1e-300 and abs(lp - math.log(p)) > 1e-6 * max(1.0, abs(lp))):
+        raise ResultError(f"{where}: log probability {lp!r} does not match p = {p!r}")
+    expected = -float(special.ndtri_exp(min(lp, 0.0))) if lp > -math.inf else math.inf
+    if math.isinf(expected) or math.isinf(b):
+        ok = expected == b or (math.isinf(b) and abs(expected) > 37)
+    else:
+        ok = abs(b - expected) <= BETA_CONSISTENCY * max(1.0, abs(expected)) + 1e-9
+    if not ok:
+        raise ResultError(f"{where}: beta = {b!r} is inconsistent with p = {p!r} "
+                          f"(-Phi^-1(p) = {expected!r}); report beta = -Phi^-1(p)")
+    if r.ci is not None:
+        lo, hi = r.ci
+        slack = 1e-9 * max(p, 1e-300)
+        if not (0.0 <= lo <= hi and lo - slack <= p <= hi + slack):
+            raise ResultError(f"{where}: interval {r.ci} does not contain p = {p!r} or is not "
+                              "an interval of probabilities")
+    if r.n_evaluations < 0:
+        raise ResultError(f"{where}: n_evaluations {r.n_evaluations!r} is negative")

@@ -32,13 +32,18 @@ class SeriesSystem:
     probability : float
         Of the union.
     beta : float
-        Its reliability index.
+        Its reliability index (finite where the probability underflows: see
+        ``log_probability``).
     lower_bound, upper_bound : float
         Ditlevsen's bounds.
     correlation : ndarray
         ``alpha_i . alpha_j``, in the order given.
     alpha : ndarray
         The system direction (its squares are the importance factors).
+    log_probability : float
+        ``log(probability)``; below the float range (every index beyond about 37.5) it is the
+        log of the sum of the distinct components' probabilities (their union is at most that
+        sum and at least the largest term, so ``beta`` is right to within ``log(m) / beta``).
     """
 
     probability: float
@@ -47,10 +52,12 @@ class SeriesSystem:
     upper_bound: float
     correlation: np.ndarray
     alpha: np.ndarray
+    log_probability: float = -math.inf
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
         return {"probability": self.probability, "beta": self.beta,
+                "log_probability": self.log_probability,
                 "ditlevsen_lower": self.lower_bound, "ditlevsen_upper": self.upper_bound,
                 "correlation": self.correlation.tolist(), "alpha": self.alpha.tolist()}
 
@@ -149,6 +156,15 @@ def _union(b: np.ndarray, R: np.ndarray) -> float:
     return float(np.clip(total, p_i.max(), min(1.0, p_i.sum())))
 
 
+def _log_union(b: np.ndarray, R: np.ndarray, total: float) -> float:
+    """``log`` of the union probability ``total``; where it underflows, of the sum of the
+    probabilities of the components that are not repeats of a nearer one (``rho > 1 - 1e-9``)."""
+    if total > 0:
+        return math.log(total)
+    keep = [i for i in range(len(b)) if not any(R[i, j] > 1 - 1e-9 for j in range(i))]
+    return float(special.logsumexp(standard_normal.logsf(b[keep])))
+
+
 def _sorted_components(betas: Any, alphas: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                           np.ndarray]:
     """Indices sorted ascending, their unit directions, correlations and the sort order."""
@@ -227,6 +243,8 @@ def series_system(betas: Any, alphas: Any) -> SeriesSystem:
     lower = p_i[0] + sum(max(0.0, p_i[i] - P2[i, :i].sum()) for i in range(1, m))
     upper = p_i.sum() - sum(P2[i, :i].max() for i in range(1, m))
     inv = np.argsort(order)
-    return SeriesSystem(probability=total, beta=float(-standard_normal.ppf(total)),
+    log_total = _log_union(b, R, total)
+    return SeriesSystem(probability=total, log_probability=log_total,
+                        beta=float(-special.ndtri_exp(log_total)),
                         lower_bound=float(lower), upper_bound=float(min(upper, 1.0)),
                         correlation=R[np.ix_(inv, inv)], alpha=alpha_sys)

@@ -15,6 +15,7 @@ __all__ = [
     "BackendNotFoundError",
     "CapabilityError",
     "ModelError",
+    "ResultError",
     "RobustrelError",
 ]
 
@@ -25,6 +26,11 @@ class RobustrelError(Exception):
 
 class ModelError(RobustrelError, ValueError):
     """A structure, controller, parameter or limit state was specified wrongly."""
+
+
+class ResultError(RobustrelError, ValueError):
+    """A result record is not a consistent answer (a probability outside [0, 1], a beta that
+    does not match it, NaN with a status other than ``failed``)."""
 
 
 class BackendNotFoundError(RobustrelError, LookupError):

@@ -241,7 +241,8 @@ class FORMBackend(Backend):
         names = list(points[0].importance)
         return ReliabilityResult(
             method=method, backend=self.name, status=status or self.status(points),
-            failure_probability=sysr.probability, beta=sysr.beta, design_points=tuple(points),
+            failure_probability=sysr.probability, beta=sysr.beta,
+            log_probability=sysr.log_probability, design_points=tuple(points),
             importance=dict(zip(names, (sysr.alpha ** 2).tolist(), strict=True)),
             approximations=approximations or {},
             messages=tuple(messages), diagnostics=diag)

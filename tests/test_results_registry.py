@@ -9,6 +9,7 @@ from collections.abc import Mapping
 
 import numpy as np
 import pytest
+from scipy import special
 from scipy import stats
 
 import robustrel
@@ -102,12 +103,17 @@ def test_json_round_trip_of_an_analysis_result():
     _assert_results_equal(r, ReliabilityResult.from_json(r.to_json()))
 
 
-def test_json_round_trip_of_a_result_with_zero_probability():
+def test_a_probability_below_the_float_range_keeps_its_index_and_logarithm():
     space = ParameterSpace({"r": normal(100.0, 1.0), "s": normal(5.0, 1.0)})
     prob = ReliabilityProblem(space, FunctionLimitState(lambda r, s: r - s, ["r", "s"]))
     r = analyze(prob, method="form")
-    assert r.beta == math.inf and r.failure_probability == 0.0
-    _assert_results_equal(r, ReliabilityResult.from_json(r.to_json()))
+    exact = 95.0 / math.sqrt(2.0)
+    assert r.failure_probability == 0.0
+    assert r.beta == pytest.approx(exact, rel=1e-9)
+    assert r.log_probability == pytest.approx(float(special.log_ndtr(-exact)), rel=1e-9)
+    back = ReliabilityResult.from_json(r.to_json())
+    _assert_results_equal(r, back)
+    assert back.log_probability == r.log_probability
 
 
 def test_results_are_frozen():
