@@ -15,7 +15,8 @@ from scipy import special, stats
 from . import _standard_normal as standard_normal
 from .errors import ModelError
 
-__all__ = ["beta_from_log_probability", "beta_from_probability", "check_sampling_budget", "clopper_pearson", "empirical_cdf"]
+__all__ = ["beta_from_log_probability", "beta_from_probability", "check_sampling_budget",
+           "clopper_pearson", "empirical_cdf"]
 
 
 def beta_from_probability(p: float) -> float:

@@ -9,8 +9,7 @@ from collections.abc import Mapping
 
 import numpy as np
 import pytest
-from scipy import special
-from scipy import stats
+from scipy import special, stats
 
 import robustrel
 from robustrel import (
