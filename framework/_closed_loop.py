@@ -15,6 +15,7 @@ import numpy as np
 
 from ._controllers import Controller
 from ._delay import Delay
+from ._domains import Domain, physical_mask, positive
 from ._structures import Structure
 from .errors import ModelError
 
@@ -147,21 +148,24 @@ class ClosedLoop:
             raise ModelError(
                 f"unknown response {bad}; the closed loop has {list(self.output_names)}")
 
+    @property
+    def domains(self) -> dict[str, Domain]:
+        """The structure's physical domains and, with a delay, ``delay > 0`` (the Pade block
+        of a zero delay does not exist: a loop without delay has ``delay=None``)."""
+        out = dict(self.structure.domains)
+        if self.delay is not None:
+            out[self.delay.parameter] = positive("delay")
+        return out
+
     def physical(self, p: Mapping[str, np.ndarray]) -> tuple[np.ndarray, list[str]]:
-        """Mask of physically meaningful samples (positive delay included) and the reasons.
+        """Mask of physically meaningful samples and the reasons (see :attr:`domains`).
 
         Parameters
         ----------
         p : mapping name -> (N,) array
             The batch.
         """
-        ok, why = self.structure.physical(p)
-        if self.delay is not None:
-            tau = np.asarray(p[self.delay.parameter], dtype=float)
-            if (tau <= 0).any():
-                why.append(f"{self.delay.parameter}: delay <= 0")
-            ok = ok & (tau > 0)
-        return ok, why
+        return physical_mask(self.domains, p)
 
     def assemble(self, p: Mapping[str, np.ndarray]) -> ClosedLoopBatch:
         """Closed-loop matrices for a batch of parameters (name -> (N,) arrays).

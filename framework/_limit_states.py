@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ._closed_loop import ClosedLoop
+from ._domains import Domain, physical_mask
 from .errors import ModelError
 
 __all__ = ["EvaluationCounter", "FunctionLimitState", "LimitState", "LimitStateEvaluator"]
@@ -206,8 +207,16 @@ class LimitState(ABC):
         """
         return None
 
+    @property
+    def domains(self) -> Mapping[str, Domain]:
+        """The physical domain of each parameter that has one (masses > 0, delay > 0, ...);
+        none by default.  Samples outside are not evaluated: they count as failures (see
+        :class:`~robustrel._problem.ReliabilityProblem`)."""
+        return {}
+
     def physical(self, p: Batch) -> tuple[np.ndarray, list[str]]:
-        """Mask of physically meaningful samples and, for the others, the reasons.
+        """Mask of physically meaningful samples and, for the others, the reasons (from
+        :attr:`domains` unless a limit state overrides it).
 
         Parameters
         ----------
@@ -219,8 +228,7 @@ class LimitState(ABC):
         mask : ndarray of bool, shape (N,)
         reasons : list of str
         """
-        n = len(next(iter(p.values())))
-        return np.ones(n, dtype=bool), []
+        return physical_mask(self.domains, p)
 
     def evaluator(self, nominal: Mapping[str, float],
                   counter: EvaluationCounter) -> LimitStateEvaluator:
@@ -330,6 +338,9 @@ class FunctionLimitState(LimitState):
         One label per component (defaults to ``name``).
     vectorized : bool
     name : str
+    domains : mapping name -> Domain, optional
+        Physical domains of parameters (``{"m": positive("mass")}``); samples outside are
+        not passed to ``fn`` and count as failures.
 
     Examples
     --------
@@ -338,7 +349,7 @@ class FunctionLimitState(LimitState):
 
     def __init__(self, fn: Callable[..., Any], parameters: Sequence[str], *,
                  labels: Sequence[str] | None = None, vectorized: bool = True,
-                 name: str = "g") -> None:
+                 name: str = "g", domains: Mapping[str, Domain] | None = None) -> None:
         if not callable(fn):
             raise ModelError(f"fn must be callable, got {type(fn).__name__}")
         if isinstance(parameters, str) or not parameters:
@@ -348,6 +359,15 @@ class FunctionLimitState(LimitState):
         self.vectorized = vectorized
         self.name = name
         self._labels = tuple(labels) if labels else (name,)
+        self._domains = dict(domains or {})
+        for k, d in self._domains.items():
+            if k not in self._names or not isinstance(d, Domain):
+                raise ModelError(f"domains[{k!r}] must be a Domain of one of the parameters "
+                                 f"{list(self._names)}, got {d!r}")
+
+    @property
+    def domains(self) -> Mapping[str, Domain]:
+        return self._domains
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -361,10 +381,15 @@ class FunctionLimitState(LimitState):
         args = {n: np.asarray(p[n], dtype=float) for n in self._names}
         n = len(next(iter(args.values())))
         if self.vectorized:
-            out = np.asarray(self.fn(**args), dtype=float)
+            out = np.asarray(self.fn(**args))
         else:
             out = np.array([self.fn(**{k: float(v[i]) for k, v in args.items()})
-                            for i in range(n)], dtype=float)
+                            for i in range(n)])
+        if np.iscomplexobj(out) or out.dtype.kind not in "biuf":
+            raise ModelError(
+                f"limit-state function {self.name!r} returned {out.dtype} values; it must "
+                "return real numbers (take .real or abs() of a complex quantity)")
+        out = out.astype(float)
         if out.ndim == 0:
             out = np.full(n, float(out))
         if out.ndim == 1:
@@ -398,8 +423,9 @@ class LoopLimitState(LimitState):
     def parameter_names(self) -> tuple[str, ...]:
         return self.loop.parameter_names
 
-    def physical(self, p: Batch) -> tuple[np.ndarray, list[str]]:
-        return self.loop.physical(p)
+    @property
+    def domains(self) -> Mapping[str, Domain]:
+        return self.loop.domains
 
     def gradient_blocks(self, p: Batch, fn: Callable[[Batch], tuple[np.ndarray, np.ndarray]]
                         ) -> tuple[np.ndarray, np.ndarray]:

@@ -8,6 +8,13 @@ The problem is a value (its space, limit state and name); each problem object al
 counter and the limit state's evaluator, the memory of what was learned while evaluating it.
 :meth:`ReliabilityProblem.fresh` gives the same problem with a counter and a memory of its own:
 what one analysis owns, so that analyses of one problem can run side by side.
+
+**Samples outside the physical domain.**  A limit state declares the domain of its physical
+parameters (:attr:`LimitState.domains`: masses and stiffnesses > 0, damping >= 0, delay > 0).
+A point outside it is not a structure: it is not evaluated (nor counted), and its value is 0,
+on the limit-state surface, which counts as a failure.  A result reports how much probability
+the marginals put there (:meth:`ReliabilityProblem.probability_outside_domain`) and is not
+``converged`` when that is not negligible beside its answer.
 """
 
 from __future__ import annotations
@@ -17,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from ._domains import probability_outside
 from ._limit_states import EvaluationCounter, LimitState, LimitStateEvaluator
 from ._parameters import ParameterSpace
 from .errors import ModelError
@@ -69,6 +77,13 @@ class ReliabilityProblem:
                 "them (deterministic(value) for fixed ones)"
             )
         random = set(self.space.random_names)
+        unread = [n for n in self.space.random_names if n not in read]
+        if unread:
+            raise ModelError(
+                f"random parameters {unread} are read by nothing in the limit state "
+                f"{self.limit_state.name!r} (it reads {list(read)}); the answer would be for "
+                "another problem: remove them from the ParameterSpace, make them "
+                "deterministic(value), or add them to the model (e.g. a Delay for a delay)")
         in_space = [self.space.names.index(n) for n in read if n in random]
         in_ls = [i for i, n in enumerate(read) if n in random]
         linear = self.space.linear_jacobian
@@ -130,12 +145,37 @@ class ReliabilityProblem:
         return self._call(self.evaluator.evaluate, x)
 
     def _call(self, fn: Any, x: Any) -> np.ndarray:
+        """``fn`` at the physical points among ``x`` (counted); 0 (failure) at the others."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
-        out = np.asarray(fn(self.space.as_mapping(x)), dtype=float)
-        self.counter.add(x.shape[0])
-        if np.isnan(out).any():
-            raise ModelError(f"limit state {self.limit_state.name!r} produced NaN")
+        p = self.space.as_mapping(x)
+        ok, _ = self.limit_state.physical(p)
+        if ok.all():
+            out = self._checked(fn(p))
+            self.counter.add(x.shape[0])
+            return out
+        inside = int(ok.sum())
+        out = None
+        if inside:
+            part = self._checked(fn(self.space.as_mapping(x[ok])))
+            out = np.zeros((len(x), *part.shape[1:]))
+            out[ok] = part
+            self.counter.add(inside)
+        else:
+            m = None if fn == self.evaluator.evaluate_system else self.n_components
+            out = np.zeros(len(x) if m is None else (len(x), m))
         return out
+
+    def _checked(self, values: Any) -> np.ndarray:
+        """Real, non-NaN values of the limit state, or a ModelError naming it."""
+        arr = np.asarray(values)
+        if np.iscomplexobj(arr):
+            raise ModelError(f"limit state {self.limit_state.name!r} returned complex values; "
+                             "a limit state must be real (take .real or abs() of what it "
+                             "computes)")
+        arr = np.asarray(arr, dtype=float)
+        if np.isnan(arr).any():
+            raise ModelError(f"limit state {self.limit_state.name!r} produced NaN")
+        return arr
 
     def g_u(self, u: Any) -> np.ndarray:
         """Component values (N, n_components) at standard normal points (N, n_random).
@@ -271,6 +311,12 @@ class ReliabilityProblem:
         if info:
             self.counter.add(1)
         return info
+
+    def probability_outside_domain(self) -> dict[str, float]:
+        """Probability each random parameter's marginal puts outside its physical domain
+        (only those with some); their sum bounds the probability of a non-physical sample."""
+        marginals = {n: self.space[n].distribution for n in self.space.random_names}
+        return probability_outside(self.limit_state.domains, marginals)
 
     def is_physical(self, u: Any) -> tuple[np.ndarray, list[str]]:
         """Whether standard normal points map into the model's physical domain (not counted).

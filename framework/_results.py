@@ -271,20 +271,36 @@ class ReliabilityResult:
         return pd.DataFrame(rows)
 
 
-#: Largest accepted difference between ``beta`` and ``-Phi^{-1}(p)`` (relative, at least 1).
+#: Largest accepted relative difference between ``Phi(-beta)`` and ``p``.
 BETA_CONSISTENCY = 1e-6
 
 
 def _log_probability(r: ReliabilityResult) -> float:
     """``log p`` as given, or from ``p`` (from ``beta`` where ``p`` underflows)."""
     p, lp = r.failure_probability, r.log_probability
-    if lp is not None:
-        return float(lp)
     if math.isnan(p):
         return math.nan
+    if p >= 1e-300:  # representable: the logarithm follows (a replaced p takes a new one)
+        return math.log(p)
+    if lp is not None:
+        return float(lp)
     if p > 0:
         return math.log(p)
     return float(special.log_ndtr(-r.beta)) if math.isfinite(r.beta) else -math.inf
+
+
+def _consistent(p: float, beta: float, log_p: float) -> bool:
+    """Whether ``Phi(-beta)`` is ``p`` to the precision a float ``p`` has (relative 1e-6 of
+    the smaller of ``p`` and ``1 - p``, a few ulp near 1; through ``log p`` below the float
+    range)."""
+    if p == 0.0:
+        if math.isinf(log_p):
+            return beta == math.inf
+        return abs(float(special.log_ndtr(-beta)) - log_p) <= BETA_CONSISTENCY * abs(log_p)
+    if p == 1.0:
+        return beta < -8.0
+    q = float(special.ndtr(-beta))
+    return abs(q - p) <= BETA_CONSISTENCY * min(p, 1.0 - p) + 4e-16
 
 
 def _validate(r: ReliabilityResult) -> None:
@@ -299,16 +315,12 @@ def _validate(r: ReliabilityResult) -> None:
         return
     if not 0.0 <= p <= 1.0:
         raise ResultError(f"{where}: failure probability {p!r} is not in [0, 1]")
-    if not lp <= 1e-12 or (p > 1e-300 and abs(lp - math.log(p)) > 1e-6 * max(1.0, abs(lp))):
+    if not lp <= 0.0 or (p > 0 and abs(lp - math.log(p)) > 1e-6 * max(1.0, abs(lp))):
         raise ResultError(f"{where}: log probability {lp!r} does not match p = {p!r}")
-    expected = -float(special.ndtri_exp(min(lp, 0.0))) if lp > -math.inf else math.inf
-    if math.isinf(expected) or math.isinf(b):
-        ok = expected == b or (math.isinf(b) and abs(expected) > 37)
-    else:
-        ok = abs(b - expected) <= BETA_CONSISTENCY * max(1.0, abs(expected)) + 1e-9
-    if not ok:
+    if not _consistent(p, b, lp):
         raise ResultError(f"{where}: beta = {b!r} is inconsistent with p = {p!r} "
-                          f"(-Phi^-1(p) = {expected!r}); report beta = -Phi^-1(p)")
+                          f"(Phi(-beta) = {float(special.ndtr(-b))!r}); report "
+                          "beta = -Phi^-1(p)")
     if r.ci is not None:
         lo, hi = r.ci
         slack = 1e-9 * max(p, 1e-300)

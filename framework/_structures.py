@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ._blocks import stack_columns
+from ._domains import Domain, nonnegative, physical_mask, positive
 from .errors import ModelError
 
 __all__ = ["PlantBatch", "ShearBuilding", "Structure"]
@@ -74,18 +75,22 @@ class Structure(ABC):
             Response names (:attr:`output_names`).
         """
 
-    def physical(self, p: Batch) -> tuple[np.ndarray, list[str]]:
-        """Mask (N,) of physically meaningful samples and, for the others, what is wrong.
+    @property
+    def domains(self) -> dict[str, Domain]:
+        """The physical domain of each parameter that has one; none by default (structures
+        with masses, stiffnesses and damping declare theirs)."""
+        return {}
 
-        The default accepts everything; structures with masses or stiffnesses override it.
+    def physical(self, p: Batch) -> tuple[np.ndarray, list[str]]:
+        """Mask (N,) of physically meaningful samples and, for the others, what is wrong (from
+        :attr:`domains`).
 
         Parameters
         ----------
         p : mapping name -> (N,) array
             The batch.
         """
-        n = len(next(iter(p.values())))
-        return np.ones(n, dtype=bool), []
+        return physical_mask(self.domains, p)
 
     def check_outputs(self, names: Sequence[str]) -> None:
         """Raise a :class:`ModelError` naming any unknown response.
@@ -223,25 +228,11 @@ class ShearBuilding(Structure):
                 D[:, row, :] = plant.B[:, n + floor, :]
         return C, D
 
-    def physical(self, p: Batch) -> tuple[np.ndarray, list[str]]:
-        n = self.n_stories
-        every = self._stack(p, self._story_names)
-        if (every[:, :n] > 0).all() and (every[:, n:2 * n] >= 0).all() and (
-                every[:, 2 * n:] > 0).all():  # the rule, in three checks (NaN fails them)
-            return np.ones(len(every), dtype=bool), []
-        checks = [(self.mass_names, "mass <= 0"), (self.stiffness_names, "stiffness <= 0")]
-        N = len(np.asarray(next(iter(p.values()))))
-        ok = np.ones(N, dtype=bool)
-        why: list[str] = []
-        for names, text in checks:
-            bad = self._stack(p, names) <= 0
-            for j, nm in enumerate(names):
-                if bad[:, j].any():
-                    why.append(f"{nm}: {text}")
-            ok &= ~bad.any(axis=1)
-        negc = self._stack(p, self.damping_names) < 0
-        for j, nm in enumerate(self.damping_names):
-            if negc[:, j].any():
-                why.append(f"{nm}: damping < 0")
-        ok &= ~negc.any(axis=1)
-        return ok, why
+    @property
+    def domains(self) -> dict[str, Domain]:
+        """Masses, stiffnesses and the tendon's stiffness > 0, damping >= 0."""
+        out = {n: positive("mass") for n in self.mass_names}
+        out.update({n: nonnegative("damping") for n in self.damping_names})
+        out.update({n: positive("stiffness") for n in self.stiffness_names})
+        out["k_c"] = positive("tendon stiffness")
+        return out

@@ -244,7 +244,7 @@ def series_system(betas: Any, alphas: Any) -> SeriesSystem:
     upper = p_i.sum() - sum(P2[i, :i].max() for i in range(1, m))
     inv = np.argsort(order)
     log_total = _log_union(b, R, total)
-    return SeriesSystem(probability=total, log_probability=log_total,
-                        beta=float(-special.ndtri_exp(log_total)),
+    beta = float(b[0]) if m == 1 else float(-special.ndtri_exp(log_total))
+    return SeriesSystem(probability=total, log_probability=log_total, beta=beta,
                         lower_bound=float(lower), upper_bound=float(min(upper, 1.0)),
                         correlation=R[np.ix_(inv, inv)], alpha=alpha_sys)

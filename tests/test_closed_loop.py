@@ -320,7 +320,8 @@ def test_stability_warm_starts_cut_the_cost_of_nearby_points():
     G = prob.g_u(u)
     # every point's components make up its system value
     np.testing.assert_allclose(G.min(axis=1), prob.system_g_u(u), rtol=1e-10)
-    near = u[-3:] * (1.0 + 1e-4)
+    inside = u[prob.is_physical(u * (1.0 + 1e-4))[0]]  # (the others are not evaluated)
+    near = inside[-3:] * (1.0 + 1e-4)
     before = prob.n_evaluations
     prob.g_u(near)
     warm = prob.n_evaluations - before
