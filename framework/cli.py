@@ -1,6 +1,12 @@
 """The ``robustrel`` command line: reproduce the paper, compare back-ends, list them.
 
 ``main(argv)`` runs it from Python as the console script does.
+
+Discipline: every error is one line on standard error (``robustrel: error: ...``) with a
+non-zero exit status (2 for a wrong input, 1 for a failed file operation or an internal error,
+130 for an interrupt); output paths are checked before anything is computed; every file is
+written atomically (a temporary file beside it, then a rename), so an interrupted run leaves
+the previous file or the complete new one.
 """
 
 from __future__ import annotations
@@ -10,28 +16,65 @@ import json
 import sys
 import time
 from collections.abc import Sequence
+from typing import Any, NoReturn
 
+from ._atomic import atomic_write_text, check_output_path
 from .errors import RobustrelError
 
 __all__ = ["main"]
 
+#: Exit status after an interrupt (128 + SIGINT), as shells report it.
+EXIT_INTERRUPTED = 130
+#: Default deadline of each back-end in ``compare``, seconds.
+DEFAULT_TIMEOUT_S = 600.0
+
+
+class UsageError(RobustrelError, ValueError):
+    """A command-line argument is wrong; the message says which and how to fix it."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (no usage block), raised, not exited."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{message} (see '{self.prog} --help')")
+
+
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
+def _fail(text: object) -> None:
+    print(f"robustrel: error: {_one_line(text)}", file=sys.stderr)
+
 
 def _reproduce(args: argparse.Namespace) -> int:
+    from .registry import get_registry
     from .reproduction import format_records, reproduce
 
+    if args.json:
+        check_output_path(args.json, "--json")
+    if args.figures:
+        check_output_path(args.figures, "--figures", directory=True)
+    get_registry().get(args.method)  # an unknown method fails before computing
     t0 = time.perf_counter()
     records = reproduce(args.example, method=args.method)
     elapsed = time.perf_counter() - t0
     print(f"robustrel reproduce {args.example}: the paper's value, ours and the difference")
     print(format_records(records))
+    for note in dict.fromkeys(r.extra["method_note"] for r in records
+                              if "method_note" in r.extra):
+        print(f"note: {note}")
     print(f"\n{len(records)} numbers in {elapsed:.1f} s")
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump([r.to_dict() for r in records], fh, indent=1)
+        atomic_write_text(args.json, json.dumps([r.to_dict() for r in records], indent=1))
         print(f"wrote {args.json}")
     if args.figures:
+        from pathlib import Path
+
         from .reproduction import figures
 
+        Path(args.figures).mkdir(exist_ok=True)
         for f in figures(args.example, args.figures):
             print(f"wrote {f}")
     return 0
@@ -40,18 +83,23 @@ def _reproduce(args: argparse.Namespace) -> int:
 def _backends(args: argparse.Namespace) -> int:
     from .registry import get_registry
 
+    if args.json:
+        check_output_path(args.json, "--json")
     reg = get_registry()
     infos = [i.to_dict() for i in reg.info()]
     if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(infos, fh, indent=1)
+        atomic_write_text(args.json, json.dumps(infos, indent=1))
         print(f"wrote {args.json}")
     print(f"{'name':<18} {'method':<10} {'plugin':<14} {'version':<9} capabilities")
     for i in infos:
         print(f"{i['name']:<18} {i['method']:<10} {i['plugin']:<14} {i['version']:<9} "
               f"{', '.join(i['capabilities'])}")
+    broken = reg.broken()
+    for name, error in broken.items():
+        print(f"(broken plugin {name}: {error})")
     for name, why in reg.skipped().items():
-        print(f"(skipped plugin {name}: {why})")
+        if name not in broken:
+            print(f"(skipped plugin {name}: {why})")
     return 0
 
 
@@ -71,8 +119,8 @@ def _parse_options(items: Sequence[str]) -> dict[str, dict[str, object]]:
             key, value = item.split("=", 1)
             backend, option = key.split(".", 1)
         except ValueError:
-            raise SystemExit(f"robustrel: error: --option {item!r} must look like "
-                             "BACKEND.OPTION=VALUE") from None
+            raise UsageError(f"--option {item!r} must look like BACKEND.OPTION=VALUE, e.g. "
+                             "mcs.max_samples=1000000") from None
         try:
             parsed: object = json.loads(value)
         except json.JSONDecodeError:
@@ -81,45 +129,87 @@ def _parse_options(items: Sequence[str]) -> dict[str, dict[str, object]]:
     return out
 
 
-def _compare(args: argparse.Namespace) -> int:
-    from .compare import compare
-    from .examples import spencer1994 as sp
+def _create_backends(names: Sequence[str], given: dict[str, dict[str, object]]) -> list[Any]:
+    """The back-ends of a run, built (and their options checked) before anything is computed."""
     from .registry import get_registry
-    from .report import format_rows, write_json, write_markdown
 
-    controllers = sp.SDOF_CONTROLLERS if args.controller == "all" else (args.controller,)
-    states = sp.SDOF_LIMIT_STATES if args.limit_state == "all" else (args.limit_state,)
     reg = get_registry()
-    names = args.backends.split(",") if args.backends else reg.names()
-    options = {k: dict(v) for k, v in COMPARE_OPTIONS.items()}
-    for k, v in _parse_options(args.option).items():
-        options.setdefault(k, {}).update(v)
-    rows = []
-    for c in controllers:
-        for ls in states:
-            backends = []
-            for n in names:
-                try:
-                    backends.append(reg.create(n, **options.get(n, {})))
-                except TypeError as exc:
-                    raise SystemExit(f"robustrel: error: back-end {n!r}: {exc}") from None
-            print(f"comparing {len(backends)} back-ends on {args.example} {c} / {ls} ...",
-                  file=sys.stderr)
-            rows += compare(sp.sdof_problem(c, ls), backends,
-                            case={"controller": c, "limit_state": ls}, seed=args.seed)
-    print(format_rows(rows))
+    for n in names:
+        reg.get(n)  # an unknown name fails here, with the registered names
+    stray = sorted(set(given) - set(names))
+    if stray:
+        raise UsageError(f"--option names back-end {', '.join(map(repr, stray))}, which is not "
+                         f"in this run (back-ends in the run: {', '.join(names)}); check the "
+                         "spelling or add it to --backends")
+    out = []
+    for n in names:
+        options = {**COMPARE_OPTIONS.get(n, {}), **given.get(n, {})}
+        try:
+            out.append(reg.create(n, **options))
+        except (TypeError, ValueError) as exc:
+            shown = ", ".join(f"{k}={v!r}" for k, v in (given.get(n) or options).items())
+            raise UsageError(f"back-end {n!r} rejects its options ({shown or 'none'}): "
+                             f"{_one_line(exc)}") from None
+    return out
+
+
+def _write_rows(rows: Sequence[Any], args: argparse.Namespace) -> None:
+    from .report import write_json, write_markdown
+
     if args.json:
         write_json(rows, args.json)
         print(f"wrote {args.json}")
     if args.markdown:
         files = write_markdown(rows, args.markdown, title=f"robustrel compare {args.example}")
         print(f"wrote {', '.join(str(f) for f in files)}")
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from .compare import ComparisonInterrupted, compare
+    from .examples import spencer1994 as sp
+    from .registry import get_registry
+    from .report import format_rows
+
+    for path, option in ((args.json, "--json"), (args.markdown, "--markdown")):
+        if path:
+            check_output_path(path, option)
+    if not args.timeout > 0:
+        raise UsageError(f"--timeout must be a positive number of seconds, got {args.timeout:g}")
+    controllers = sp.SDOF_CONTROLLERS if args.controller == "all" else (args.controller,)
+    states = sp.SDOF_LIMIT_STATES if args.limit_state == "all" else (args.limit_state,)
+    names = ([n.strip() for n in args.backends.split(",") if n.strip()] if args.backends
+             else get_registry().names())
+    if not names:
+        raise UsageError("--backends lists no back-end; give comma-separated names")
+    backends = _create_backends(names, _parse_options(args.option))
+    rows: list[Any] = []
+    try:
+        for c in controllers:
+            for ls in states:
+                print(f"comparing {len(backends)} back-ends on {args.example} {c} / {ls} "
+                      f"(at most {args.timeout:g} s each) ...", file=sys.stderr)
+                rows += compare(sp.sdof_problem(c, ls), backends, seed=args.seed,
+                                case={"controller": c, "limit_state": ls},
+                                timeout_s=args.timeout)
+    except KeyboardInterrupt as exc:
+        if isinstance(exc, ComparisonInterrupted):
+            rows += exc.rows
+        print(format_rows(rows))
+        _write_rows(rows, args)
+        done = sum(not r.message.startswith("KeyboardInterrupt") for r in rows)
+        _fail(f"interrupted; kept the {done} finished row{'' if done == 1 else 's'} (the "
+              "running back-end's row says 'interrupted')")
+        return EXIT_INTERRUPTED
+    print(format_rows(rows))
+    _write_rows(rows, args)
     return 0
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="robustrel", description=(
+    p = _Parser(prog="robustrel", description=(
         "Reliability-based robustness of controlled structures (Spencer et al. 1994)."))
+    p.add_argument("--traceback", action="store_true",
+                   help="show the full traceback of an unexpected error")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("reproduce", help="recompute a paper example next to the published values")
     r.add_argument("example", choices=["spencer1994-sdof", "spencer1994-3dof"])
@@ -136,13 +226,38 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--option", action="append", default=[], metavar="BACKEND.OPTION=VALUE",
                    help="back-end option, e.g. mcs.max_samples=1000000 (repeatable)")
     c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT_S, metavar="SECONDS",
+                   help="deadline of each back-end, run in its own worker process "
+                        f"(default: {DEFAULT_TIMEOUT_S:g})")
     c.add_argument("--json", metavar="FILE", help="write one JSON record per (case, back-end)")
     c.add_argument("--markdown", metavar="FILE", help="write a Markdown report with PNG figures")
     c.set_defaults(func=_compare)
-    b = sub.add_parser("backends", help="list registered back-ends")
+    b = sub.add_parser("backends", help="list registered back-ends (and broken plugins)")
     b.add_argument("--json", metavar="FILE", help="write the list as JSON")
     b.set_defaults(func=_backends)
     return p
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Run the command; every failure becomes one line on standard error and a status."""
+    try:
+        return int(args.func(args))
+    except KeyboardInterrupt:
+        _fail("interrupted")
+        return EXIT_INTERRUPTED
+    except RobustrelError as exc:
+        _fail(exc)
+        return 2
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename else ""
+        _fail(f"{where}{exc.strerror or exc}")
+        return 1
+    except Exception as exc:
+        if args.traceback:
+            raise
+        _fail(f"internal error {type(exc).__name__}: {exc} (rerun with --traceback for "
+              "the details and report it)")
+        return 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -156,14 +271,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        The exit status: 0, or 2 after an error of robustrel's (its message on standard error).
+        The exit status: 0; 2 after a wrong input or an error of robustrel's; 1 after a failed
+        file operation or an unexpected error; 130 after an interrupt.  Every error is one line
+        on standard error.
     """
-    args = _parser().parse_args(argv)
     try:
-        return int(args.func(args))
-    except RobustrelError as exc:
-        print(f"robustrel: error: {exc}", file=sys.stderr)
+        args = _parser().parse_args(argv)
+    except UsageError as exc:
+        _fail(exc)
         return 2
+    except SystemExit as exc:  # --help
+        return exc.code if isinstance(exc.code, int) else 0
+    return _run(args)
 
 
 if __name__ == "__main__":  # pragma: no cover

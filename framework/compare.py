@@ -11,19 +11,19 @@ from __future__ import annotations
 
 import math
 import time
-import traceback
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from . import _standard_normal as standard_normal
 from ._backend import Backend
+from ._isolation import run_isolated
 from ._problem import ReliabilityProblem
 from ._results import ReliabilityResult
-from .errors import RobustrelError
+from .errors import AnalysisError, RobustrelError
 from .registry import get_registry
 
-__all__ = ["ComparisonRow", "agreement", "compare"]
+__all__ = ["ComparisonInterrupted", "ComparisonRow", "agreement", "compare"]
 
 #: Relative tolerance on beta for back-ends that do not sample (FORM, SORM, surrogates).
 BETA_TOLERANCE = 0.03
@@ -78,12 +78,15 @@ class ComparisonRow:
         def num(v: float | None) -> float | str | None:
             if v is None or math.isfinite(v):
                 return v
+            if math.isnan(v):  # as robustrel._results writes it
+                return "nan"
             return "inf" if v > 0 else "-inf"
 
         d.update(backend=self.backend, method=self.method, status=self.status,
                  probability=num(self.probability), beta=num(self.beta),
-                 ci_low=self.ci_low, ci_high=self.ci_high, n_evaluations=self.n_evaluations,
-                 wall_s=round(self.wall_s, 4), agrees=self.agrees, message=self.message)
+                 ci_low=num(self.ci_low), ci_high=num(self.ci_high),
+                 n_evaluations=self.n_evaluations, wall_s=round(self.wall_s, 4),
+                 agrees=self.agrees, message=self.message)
         return d
 
 
@@ -135,21 +138,72 @@ def _consensus(results: Mapping[str, ReliabilityResult],
     return sorted(ok, key=lambda r: r.beta)[len(ok) // 2]
 
 
+class ComparisonInterrupted(KeyboardInterrupt):
+    """A comparison stopped by SIGINT (Ctrl-C); it carries the rows that had finished.
+
+    Parameters
+    ----------
+    rows : list of ComparisonRow
+        The finished rows, then one error row for the back-end that was running.
+    """
+
+    def __init__(self, rows: list[ComparisonRow]) -> None:
+        super().__init__(f"comparison interrupted after {len(rows)} rows")
+        self.rows = rows
+
+
+def _failure(exc: BaseException, name: str) -> tuple[str, str]:
+    """(kind, text) of an exception that cost back-end ``name`` its row; the text names it."""
+    kind = getattr(exc, "error_type", "") or type(exc).__name__
+    text = str(exc) or repr(exc)
+    return kind, text if repr(name) in text else f"back-end {name!r}: {text}"
+
+
+def _run_one(item: Backend | str, problem: ReliabilityProblem, seed: int | None,
+             timeout_s: float | None) -> ReliabilityResult:
+    """One back-end's answer, in-process or (with a timeout) in its own worker process."""
+    backend = get_registry().create(item) if isinstance(item, str) else item
+    if timeout_s is None:
+        result = backend.analyze(problem, seed=seed)
+    else:
+        result = run_isolated(backend, problem, seed=seed, timeout_s=timeout_s)
+    if not isinstance(result, ReliabilityResult):
+        raise AnalysisError(f"back-end {backend.name!r} returned {type(result).__name__}, not "
+                            "a ReliabilityResult: fix its _analyze")
+    return result
+
+
 def compare(problem: ReliabilityProblem, backends: Iterable[Backend | str] | None = None, *,
             case: Mapping[str, str] | None = None, reference: str = "sorm",
-            seed: int | None = 0) -> list[ComparisonRow]:
+            seed: int | None = 0, timeout_s: float | None = None) -> list[ComparisonRow]:
     """Answer one problem with every back-end and flag disagreements.
+
+    A back-end that raises, returns something that is not a result, or (with ``timeout_s``)
+    hangs or crashes its worker costs only its own row (status ``error``).
 
     Parameters
     ----------
     problem : ReliabilityProblem
-    backends : back-end instances or registered names; all registered back-ends by default
-    case : labels copied into every row (e.g. controller and limit state)
-    reference : name of the back-end whose converged answer is the consensus
-    seed : seed handed to every back-end
+        The problem every back-end answers.
+    backends : iterable of Backend or str, optional
+        Back-end instances or registered names; all registered back-ends by default.
+    case : mapping, optional
+        Labels copied into every row (e.g. controller and limit state).
+    reference : str
+        Name of the back-end whose converged answer is the consensus.
+    seed : int, optional
+        Seed handed to every back-end.
+    timeout_s : float, optional
+        Deadline of each back-end in seconds.  ``None`` (default) runs them in this process;
+        a number runs each in a forked worker process that is killed at the deadline.
+
+    Raises
+    ------
+    ComparisonInterrupted
+        On SIGINT (a ``KeyboardInterrupt``), with the rows finished so far.
     """
-    reg = get_registry()
-    items: Sequence[Backend | str] = list(backends) if backends is not None else reg.names()
+    items: Sequence[Backend | str] = (list(backends) if backends is not None
+                                      else get_registry().names())
     results: dict[str, ReliabilityResult] = {}
     failures: dict[str, tuple[str, str, float]] = {}
     order: list[str] = []
@@ -158,17 +212,24 @@ def compare(problem: ReliabilityProblem, backends: Iterable[Backend | str] | Non
         name = item if isinstance(item, str) else item.name
         order.append(name)
         try:
-            backend = reg.create(item) if isinstance(item, str) else item
-            results[name] = backend.analyze(problem, seed=seed)
-        except RobustrelError as exc:
+            results[name] = _run_one(item, problem, seed, timeout_s)
+        except KeyboardInterrupt:
+            failures[name] = ("KeyboardInterrupt", "interrupted before it finished",
+                              time.perf_counter() - t0)
+            raise ComparisonInterrupted(_rows(order, results, failures, case,
+                                              reference)) from None
+        except Exception as exc:
             partial = getattr(exc, "result", None)
-            if partial is not None:
+            if isinstance(exc, RobustrelError) and isinstance(partial, ReliabilityResult):
                 results[name] = partial
             else:
-                failures[name] = (type(exc).__name__, str(exc), time.perf_counter() - t0)
-        except Exception as exc:
-            tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
-            failures[name] = (type(exc).__name__, tb, time.perf_counter() - t0)
+                failures[name] = (*_failure(exc, name), time.perf_counter() - t0)
+    return _rows(order, results, failures, case, reference)
+
+
+def _rows(order: Sequence[str], results: Mapping[str, ReliabilityResult],
+          failures: Mapping[str, tuple[str, str, float]], case: Mapping[str, str] | None,
+          reference: str) -> list[ComparisonRow]:
     ref = _consensus(results, reference)
     rows = []
     for name in order:

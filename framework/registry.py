@@ -1,7 +1,10 @@
 """Back-end lookup: a registry filled by the plugins of the ``robustrel`` entry-point group.
 
 Plugins are loaded lazily by :func:`get_registry`, never at import time.  A plugin whose optional
-dependency is missing is skipped with a logged reason (see :meth:`BackendRegistry.skipped`).
+dependency is missing is skipped with a logged reason (see :meth:`BackendRegistry.skipped`).  A
+plugin that is broken (its module raises anything else on import, or its registration hook
+raises) is skipped too and recorded with its error (see :meth:`BackendRegistry.broken`): one bad
+plugin never disables the others.
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ class BackendRegistry:
     def __init__(self) -> None:
         self._items: dict[str, BackendInfo] = {}
         self._skipped: dict[str, str] = {}
+        self._broken: dict[str, str] = {}
         self._current_plugin = ("runtime", "")
 
     def add(self, cls: type[Backend], *, plugin: str | None = None,
@@ -141,12 +145,26 @@ class BackendRegistry:
         return [self._items[n] for n in self.names()]
 
     def skipped(self) -> dict[str, str]:
-        """Plugins that could not be loaded, with the reason."""
+        """Plugins that could not be loaded, with the reason (broken ones included)."""
         return dict(self._skipped)
+
+    def broken(self) -> dict[str, str]:
+        """Plugins that failed to load or to register, with their error (``"Type: message"``).
+
+        Each is also listed by :meth:`skipped`, its reason starting with ``"broken: "``.
+        """
+        return dict(self._broken)
 
     def _skip(self, plugin: str, reason: str) -> None:
         self._skipped[plugin] = reason
         log.info("robustrel plugin %r skipped: %s", plugin, reason)
+
+    def _mark_broken(self, plugin: str, stage: str, exc: BaseException) -> None:
+        error = f"{type(exc).__name__}: {exc}"
+        self._broken[plugin] = error
+        self._skipped[plugin] = f"broken: {stage} raised {error}"
+        log.warning("robustrel plugin %r is broken and was skipped: %s raised %s",
+                    plugin, stage, error)
 
 
 _REGISTRY: BackendRegistry | None = None
@@ -165,13 +183,30 @@ def _build() -> tuple[BackendRegistry, pluggy.PluginManager]:
         except ImportError as exc:
             registry._skip(ep.name, f"missing dependency: {exc}")
             continue
+        except (Exception, SystemExit) as exc:  # any error of a plugin's code: that plugin only
+            registry._mark_broken(ep.name, "import", exc)
+            continue
         dist = getattr(ep, "dist", None)
         version = dist.version if dist is not None else ""
         if pm.is_registered(module):
             continue
-        pm.register(module, name=ep.name)
-        _call_register(pm, module, registry, ep.name, version)
+        _load_one(pm, registry, module, ep.name, version)
     return registry, pm
+
+
+def _load_one(pm: pluggy.PluginManager, registry: BackendRegistry, module: Any, label: str,
+              version: str) -> None:
+    """Register one entry-point plugin; if it raises, undo what it added and mark it broken."""
+    before = set(registry._items)
+    try:
+        pm.register(module, name=label)
+        _call_register(pm, module, registry, label, version)
+    except (Exception, SystemExit) as exc:
+        for name in set(registry._items) - before:
+            del registry._items[name]
+        if pm.is_registered(module):
+            pm.unregister(module)
+        registry._mark_broken(label, "registration", exc)
 
 
 def _call_register(pm: pluggy.PluginManager, plugin: Any, registry: BackendRegistry,

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from ._atomic import atomic_save, atomic_write_text
 from .compare import ComparisonRow, sampling_notes
 
 __all__ = ["format_rows", "write_json", "write_markdown"]
@@ -72,7 +73,7 @@ def format_rows(rows: Sequence[ComparisonRow], *, message_width: int = 70) -> st
 
 
 def write_json(rows: Sequence[ComparisonRow], path: str | Path) -> None:
-    """One record per (case, back-end).
+    """One record per (case, back-end), written atomically (the old file or the new one).
 
     Parameters
     ----------
@@ -83,7 +84,7 @@ def write_json(rows: Sequence[ComparisonRow], path: str | Path) -> None:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps([r.to_dict() for r in rows], indent=1))
+    atomic_write_text(path, json.dumps([r.to_dict() for r in rows], indent=1))
 
 
 def _slug(text: str) -> str:
@@ -91,10 +92,12 @@ def _slug(text: str) -> str:
 
 
 def _save(plt: Any, fig: Any, folder: Path, name: str) -> str:
-    """Write one figure as PNG beside the report and close it; returns the file name."""
+    """Write one figure as PNG beside the report (atomically) and close it; returns the name."""
     fig.tight_layout()
-    fig.savefig(folder / name, dpi=110)
-    plt.close(fig)
+    try:
+        atomic_save(folder / name, lambda fh: fig.savefig(fh, format="png", dpi=110))
+    finally:
+        plt.close(fig)
     return name
 
 
@@ -140,6 +143,8 @@ def write_markdown(rows: Sequence[ComparisonRow], path: str | Path, *,
                    title: str = "robustrel comparison report") -> list[Path]:
     """A Markdown report with PNG figures written beside it; returns the files written.
 
+    Every file is written atomically: a reader sees the old file or the complete new one.
+
     Parameters
     ----------
     rows : sequence of ComparisonRow
@@ -178,5 +183,5 @@ def write_markdown(rows: Sequence[ComparisonRow], path: str | Path, *,
             lines += ["", f"![{kind} for {key}]({name})"]
             written.append(folder / name)
         lines.append("")
-    path.write_text("\n".join(lines))
+    atomic_write_text(path, "\n".join(lines))
     return written

@@ -18,6 +18,7 @@ from . import _standard_normal as standard_normal
 from ._api import analyze
 from .errors import ModelError
 from .examples import spencer1994 as sp
+from .registry import get_registry
 
 __all__ = ["Record", "format_records", "match_design_points", "reproduce", "reproduce_3dof",
            "reproduce_sdof"]
@@ -99,6 +100,13 @@ def reproduce_sdof(*, method: str = "sorm", formula: str = "paraboloid",
                 progress(f"Table {table}: {c} / {ls}")
             res = analyze(sp.sdof_problem(c, ls), method, **options)
             pub = ref[key][c]
+            if not res.design_points:  # e.g. Monte Carlo: the probability, no point rows
+                note = {"status": res.status, "method_note": f"{method!r} reports no design "
+                        "point: its system probability is shown, without importance factors"}
+                records += [Record(table, c, "beta", pub["beta"], res.beta,
+                                   n_evaluations=res.n_evaluations, extra=note),
+                            Record(table, c, "p", pub["p"], res.failure_probability, extra=note)]
+                continue
             # the paper reports the SORM value of the most probable design point (PROBAN, one
             # point); the series-system answer over every design point found is kept beside it
             dp = res.design_points[0]
@@ -262,6 +270,9 @@ def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
     """
     from ._api import analyze as run
 
+    if not get_registry().get(method).capabilities.design_point:
+        raise ModelError(f"reproduce spencer1994-3dof pairs the paper's design points with ours"
+                         f", and back-end {method!r} finds none: use --method sorm or form")
     ref = sp.reference()["three_dof"]
     names = ref["importance_columns"]
     options = {"formula": formula} if method == "sorm" else {}
