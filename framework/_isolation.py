@@ -13,6 +13,7 @@ import contextlib
 import multiprocessing
 import os
 import signal
+import sys
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -88,6 +89,9 @@ def _worker(conn: Connection, backend: Any, problem: Any, seed: int | None) -> N
     except BaseException:
         code = 1
     finally:
+        for stream in (sys.stdout, sys.stderr):  # what the back-end printed, before _exit
+            with contextlib.suppress(Exception):
+                stream.flush()
         os._exit(code)
 
 

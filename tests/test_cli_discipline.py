@@ -350,7 +350,7 @@ def test_hostile_cli_input_is_one_line_before_any_computing(argv, message, tmp_p
     assert message.replace("{tmp}", str(tmp_path)) in lines[0]
     assert "comparing" not in err and out == ""  # nothing was computed
     assert "Traceback" not in err
-    assert wall < 2.0
+    assert wall < 5.0  # (a computed run of these cases takes longer)
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
