@@ -9,16 +9,22 @@ stamps the bookkeeping, so every back-end is measured the same way.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
+import math
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 
+from ._options import validate_options
 from ._problem import ReliabilityProblem
+from ._result_checks import CheckReport, check_answer
 from ._results import ReliabilityResult
-from .errors import AnalysisError, CapabilityError, ModelError
+from ._sample_check import sample_check
+from .errors import AnalysisError, CapabilityError, ModelError, ResultError, RobustrelError
 
 __all__ = ["Backend", "Capabilities"]
 
@@ -55,13 +61,34 @@ class Backend(ABC):
     """Base class of every back-end.
 
     Subclasses set the class attributes ``name`` (lower-case id), ``method`` (what is computed)
-    and ``capabilities``, take their options as keyword-only ``__init__`` arguments that are only
-    stored (as attributes of the same name), and implement :meth:`_analyze`.
+    and ``capabilities``, take their options as keyword-only ``__init__`` arguments with type
+    hints that are only stored (as attributes of the same name), may declare numeric ranges of
+    options in ``option_bounds``, and implement :meth:`_analyze`.  The options are validated
+    when the back-end is constructed (:mod:`robustrel._options`).
+
+    Every answer is checked by :meth:`analyze` (:mod:`robustrel._result_checks`) and, when it
+    was not sampled, by a small sample of ``sample_check`` crude points
+    (:mod:`robustrel._sample_check`; a back-end may take ``sample_check`` as an option, 0
+    switches it off).
     """
 
     name: ClassVar[str] = ""
     method: ClassVar[str] = ""
     capabilities: ClassVar[Capabilities] = Capabilities()
+    #: Closed ranges of numeric options, checked at construction.
+    option_bounds: ClassVar[Mapping[str, tuple[float, float]]] = {}
+    #: Crude points of the check sample of an answer that was not sampled (0: no check).
+    sample_check: int = 1000
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        init = cls.__dict__.get("__init__")
+        if init is not None:
+            cls.__init__ = _validating(init)  # type: ignore[method-assign]
+
+    def validate_options(self) -> None:
+        """Raise a :class:`ModelError` naming any option of the wrong type or out of range."""
+        validate_options(self, {"sample_check": (0, math.inf), **self.option_bounds})
 
     def get_options(self) -> dict[str, Any]:
         """The options of this instance, read from the ``__init__`` signature."""
@@ -109,6 +136,9 @@ class Backend(ABC):
             raise ModelError(f"analyze expects a ReliabilityProblem, got {type(problem).__name__}")
         if problem.space.correlation is not None and not self.capabilities.correlated_inputs:
             raise CapabilityError(f"back-end {self.name!r} does not handle correlated inputs")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)
+                                 or seed < 0):
+            raise ModelError(f"seed must be a non-negative integer or None, got {seed!r}")
         counted = problem.fresh()  # this analysis' own counter and limit-state memory
         rng = np.random.default_rng(seed)
         t0 = time.perf_counter()
@@ -118,7 +148,41 @@ class Backend(ABC):
             if exc.result is not None:
                 exc.result = self._stamp(exc.result, counted, t0, seed)
             raise
+        except ResultError as exc:
+            raise AnalysisError(f"back-end {self.name!r} returned an invalid result: {exc}; "
+                                "this is a fault of the back-end") from exc
+        except RobustrelError:
+            raise
+        except Exception as exc:
+            raise AnalysisError(
+                f"back-end {self.name!r} ({self.method}) failed with {type(exc).__name__}: "
+                f"{exc}; this is a fault of the back-end or of what it calls, not of the "
+                "problem's input (which it accepted)") from exc
+        if not isinstance(result, ReliabilityResult):
+            raise AnalysisError(f"back-end {self.name!r} returned {type(result).__name__} "
+                                "instead of a ReliabilityResult")
+        result = self._checked(result, counted, seed, time.perf_counter() - t0)
         return self._stamp(result, counted, t0, seed)
+
+    def _checked(self, result: ReliabilityResult, problem: ReliabilityProblem,
+                 seed: int | None, elapsed: float) -> ReliabilityResult:
+        """The result with the checks' messages and figures; not ``converged`` if one failed."""
+        n0 = problem.n_evaluations
+        reports = {"answer": _guarded(lambda: check_answer(
+            problem, result, series_systems=self.capabilities.series_systems))}
+        n = int(getattr(self, "sample_check", 0) or 0)
+        if n > 0 and result.ci is None and result.status != "failed":
+            rng = np.random.default_rng([0x5A4D, seed] if seed is not None else None)
+            reports["sample"] = _guarded(
+                lambda: sample_check(problem, result, n, rng, max(1.0, elapsed)))
+        passed = all(r.passed for r in reports.values())
+        status = result.status if passed or result.status != "converged" else "not_converged"
+        diag = dict(result.diagnostics)
+        diag["checks"] = {k: r.figures for k, r in reports.items()}
+        diag["checks"]["evaluations"] = problem.n_evaluations - n0  # (in n_evaluations too)
+        messages = [*result.messages, *(m for r in reports.values() for m in r.messages)]
+        return dataclasses.replace(result, status=status, messages=tuple(messages),
+                                   diagnostics=diag)
 
     def _stamp(self, result: ReliabilityResult, problem: ReliabilityProblem, t0: float,
                seed: int | None) -> ReliabilityResult:
@@ -131,6 +195,27 @@ class Backend(ABC):
     @abstractmethod
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         """Compute the answer.  ``problem`` counts its evaluations; bookkeeping is stamped later."""
+
+
+def _validating(init: Callable[..., None]) -> Callable[..., None]:
+    """``init`` followed, in the outermost ``__init__`` of a construction, by the options'
+    validation."""
+    @functools.wraps(init)
+    def run(self: Backend, *args: Any, **kwargs: Any) -> None:
+        init(self, *args, **kwargs)
+        if type(self).__init__ is run:
+            self.validate_options()
+    return run
+
+
+def _guarded(check: Callable[[], CheckReport]) -> CheckReport:
+    """A check's report, or a failed one saying why the check itself could not run."""
+    try:
+        return check()
+    except RobustrelError as exc:
+        report = CheckReport()
+        report.fail(f"the check could not be completed: {exc}")
+        return report
 
 
 def _plain(v: Any) -> Any:

@@ -219,6 +219,13 @@ class ReliabilityResult:
         _validate(self)
 
     @property
+    def method_evaluations(self) -> int:
+        """Evaluations of the method itself: ``n_evaluations`` without those of the checks
+        :meth:`Backend.analyze` adds (``diagnostics["checks"]["evaluations"]``)."""
+        checks = self.diagnostics.get("checks") or {}
+        return self.n_evaluations - int(checks.get("evaluations", 0))
+
+    @property
     def ok(self) -> bool:
         """True when the status is ``converged``."""
         return self.status == "converged"

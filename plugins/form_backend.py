@@ -10,9 +10,10 @@ merged and the rest combined as a series system.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
+from scipy import special
 
 from robustrel.plugin import (
     AnalysisError,
@@ -25,8 +26,9 @@ from robustrel.plugin import (
     standard_normal,
 )
 
+from .curvatures import curvatures
 from .design_point_search import search_design_points
-from .ihlrf import Search, SearchOptions
+from .ihlrf import Search, SearchOptions, find_design_point
 from .restart_strategies import same_point
 from .search_context import SearchContext, StrategyOptions
 
@@ -114,6 +116,10 @@ class FORMBackend(Backend):
         searched first, from that point, and its radius bounds the best index from the start
         (so components whose searches wander beyond the window are abandoned before any has
         converged).  Skipped when the caller knows a bound already (the nested search).
+    sample_check : int
+        Crude points of the sample that checks the answer (and half as many around the design
+        points), counted in ``n_evaluations``; 0 switches the check off (see
+        :class:`~robustrel.plugin.Backend`).
     """
 
     name = "form"
@@ -122,6 +128,13 @@ class FORMBackend(Backend):
     needs_hessian = False
     capabilities = Capabilities(design_point=True, importance_factors=True, rare_events=True,
                                 correlated_inputs=True, series_systems=True)
+    option_bounds: ClassVar[dict[str, tuple[float, float]]] = {
+                     "max_iterations": (1, np.inf), "tol_residual": (1e-300, 1.0),
+                     "tol_alignment": (1e-300, 1.0), "gradient_step": (1e-12, 1.0),
+                     "max_components": (1, np.inf), "n_restarts": (0, np.inf),
+                     "screening_iterations": (1, np.inf), "window": (0.0, np.inf),
+                     "n_directions": (0, np.inf), "n_probes": (0, np.inf),
+                     "hessian_step": (1e-12, 1.0)}
 
     def __init__(self, *, max_iterations: int = 100, tol_residual: float = 1e-6,
                  tol_alignment: float = 1e-4, gradient_step: float = 1e-5,
@@ -129,7 +142,9 @@ class FORMBackend(Backend):
                  screening_iterations: int = 10, window: float = 3.0,
                  n_directions: int | None = None, use_nested: bool = True,
                  n_probes: int = 2, saddle_check: bool = True,
-                 hessian_step: float = 1e-3, pilot: bool = True) -> None:
+                 hessian_step: float = 1e-3, pilot: bool = True,
+                 sample_check: int = 1000) -> None:
+        self.sample_check = sample_check
         self.max_iterations = max_iterations
         self.pilot = pilot
         self.saddle_check = saddle_check
@@ -172,6 +187,7 @@ class FORMBackend(Backend):
         FORMOutcome
         """
         ctx = search_design_points(problem, self.search_options(), self.strategy_options())
+        _search_failing_at_mean(ctx)
         points = self._design_points(ctx)
         return FORMOutcome(tuple(points), ctx.log.messages, ctx.log.to_diagnostics())
 
@@ -259,5 +275,84 @@ class FORMBackend(Backend):
         if not outcome.points:
             self._no_answer(self.method, outcome)
         points = outcome.design_points
-        return self._result(self.method, points, [p.beta for p in points], outcome.messages,
-                            outcome.diagnostics)
+        messages, diag = list(outcome.messages), dict(outcome.diagnostics)
+        estimate = curvature_estimate(outcome, self.window)
+        diag["curvature_estimate"] = estimate
+        change = estimate.get("change")
+        if change is not None and abs(change) > CURVATURE_CHANGE:
+            messages.append(
+                f"curvature would change this first-order answer by {change:+.0%} (Breitung's "
+                f"formula at {estimate['points']} design point(s)): use SORM (method='sorm')")
+        elif estimate.get("undefined"):
+            messages.append(f"{estimate['undefined']}: the first-order answer may be far off; "
+                            "use SORM (method='sorm'), whose paraboloid integral stays defined")
+        return self._result(self.method, points, [p.beta for p in points], messages, diag)
+
+
+#: Relative change of the answer by curvature above which FORM recommends SORM.
+CURVATURE_CHANGE = 0.10
+
+
+def curvature_estimate(outcome: FORMOutcome, window: float) -> dict[str, Any]:
+    """How much curvature would change FORM's answer: Breitung's factor at every design point
+    within ``window`` of the nearest that has a Hessian (the saddle check's, free here), the
+    system recombined with their SORM-equivalent indices.
+
+    Parameters
+    ----------
+    outcome : FORMOutcome
+        The design points with their gradients and Hessians.
+    window : float
+        Points farther than the nearest plus this keep their FORM probability.
+
+    Returns
+    -------
+    dict
+        ``change`` (relative, None when no point has a Hessian), ``points`` (how many had one),
+        ``undefined`` (why Breitung's formula does not apply, if it does not).
+    """
+    pts = outcome.points
+    best = pts[0].design_point.beta
+    betas, used = [], 0
+    for p in pts:
+        dp = p.design_point
+        if p.hessian is None or dp.beta <= 0 or dp.beta > best + window:
+            betas.append(dp.beta)
+            continue
+        k = curvatures(p.gradient, p.hessian)
+        f = 1.0 + dp.beta * k
+        if np.any(f <= 0):
+            return {"change": None, "points": used,
+                    "undefined": f"a principal curvature has 1 + beta kappa <= 0 at the design "
+                                 f"point of component {dp.component} (beta = {dp.beta:.4g})"}
+        log_p = standard_normal.logsf(dp.beta) - 0.5 * float(np.sum(np.log(f)))
+        betas.append(float(-special.ndtri_exp(log_p)))
+        used += 1
+    if not used:
+        return {"change": None, "points": 0}
+    alphas = [p.design_point.alpha for p in pts]
+    form = series_system([p.design_point.beta for p in pts], alphas)
+    sorm = series_system(betas, alphas)
+    change = float(np.expm1(sorm.log_probability - form.log_probability))
+    return {"change": change, "points": used, "breitung_probability": sorm.probability}
+
+
+def _search_failing_at_mean(ctx: SearchContext) -> None:
+    """A search, with no bound on its reach, of every component that fails at the mean and
+    that the strategies left out (they abandon searches heading beyond the window of the best
+    point, which for such a component means a probability nearer 1, not a smaller one)."""
+    done = {j for j, _ in ctx.found}
+    q = ctx.problem.n_random
+    for j in np.flatnonzero(ctx.g0 <= 0):
+        j = int(j)
+        same = [i for i in done if abs(ctx.g0[i] - ctx.g0[j]) <= 1e-10 * max(1.0, abs(ctx.g0[j]))
+                and np.allclose(ctx.J0[i], ctx.J0[j], rtol=1e-8, atol=1e-12)]
+        if j in done or same or not np.any(ctx.J0[j]):
+            continue
+        s = find_design_point(ctx.problem, j, np.zeros(q), float(ctx.g0[j]), ctx.J0[j],
+                              ctx.scale(j), ctx.search)
+        ctx.log.note(f"component {j} ({ctx.label(j)}) fails at the mean: searched without a "
+                     f"bound on its reach (beta = -{s.beta:.4g}, "
+                     f"{'converged' if s.converged else 'not converged'})")
+        ctx.found.append((j, s))
+        done.add(j)

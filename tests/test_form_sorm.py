@@ -376,7 +376,7 @@ def test_saddle_check_in_many_dimensions_uses_lanczos():
     np.testing.assert_allclose(betas[:2], [np.sqrt(8.0)] * 2, rtol=1e-4)
     (first, *_) = res.diagnostics["saddle_restarts"]
     assert first["kappa"] == pytest.approx(-0.5, abs=1e-2)
-    assert res.n_evaluations < 100
+    assert res.method_evaluations < 100
 
 
 def test_component_flat_at_the_mean_is_searched_from_one_sigma_out():

@@ -212,7 +212,8 @@ def test_runtime_registered_backend(fresh_registry):
     res = analyze(_rs_problem(), method="counting_test", seed=3, n=9)
     assert res.backend == "counting_test" and res.method == "MCS"
     assert res.seed == 3 and dict(res.options) == {"n": 9}
-    assert res.n_evaluations == 9 == _CountingBackend.seen[-1]
+    assert res.method_evaluations == 9 == _CountingBackend.seen[-1]
+    assert res.n_evaluations == 9 + res.diagnostics["checks"]["evaluations"]
     # the seed is honoured
     again = analyze(_rs_problem(), method="counting_test", seed=3, n=9)
     assert again.failure_probability == res.failure_probability

@@ -88,8 +88,8 @@ def test_kalman_stability_finds_the_near_design_point_unaided():
     plain = robustrel.analyze(sp.sdof_problem("kalman", "stability"), "form", pilot=False)
     assert plain.design_points[0].beta == pytest.approx(best.beta, rel=1e-6)
     assert plain.failure_probability == pytest.approx(res.failure_probability, rel=1e-3)
-    assert res.n_evaluations < 0.7 * plain.n_evaluations, (res.n_evaluations,
-                                                           plain.n_evaluations)
+    assert res.method_evaluations < 0.7 * plain.method_evaluations, (
+        res.method_evaluations, plain.method_evaluations)
 
 
 def test_mean_is_not_in_failure_and_design_point_fails():

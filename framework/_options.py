@@ -1,0 +1,89 @@
+"""Validation of a back-end's options against its ``__init__`` signature and declared bounds.
+
+A back-end takes its options as keyword-only ``__init__`` arguments with type hints
+(``max_iterations: int = 100``, ``max_time_s: float | None = None``) and may declare numeric
+bounds in ``option_bounds``.  :class:`~robustrel._backend.Backend` checks every option when the
+back-end is constructed, so that ``max_iterations='many'`` or ``window=-1`` fails at once with
+a message naming the option, not deep inside NumPy.  Hints this module does not know
+(callables, sequences, arrays) are left to the back-end.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import numbers
+import types
+import typing
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from .errors import ModelError
+
+__all__ = ["validate_options"]
+
+_SIMPLE = (bool, int, float, str)
+
+
+def _allowed(hint: Any) -> tuple[set[type], bool] | None:
+    """The simple types a hint allows and whether None is allowed; None for other hints."""
+    if hint in _SIMPLE:
+        return {hint}, False
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        args = typing.get_args(hint)
+        simple = {a for a in args if a in _SIMPLE}
+        if len(simple) + (type(None) in args) == len(args):
+            return simple, type(None) in args
+    return None
+
+
+def _matches(value: Any, kinds: set[type]) -> bool:
+    if isinstance(value, bool | np.bool_):
+        return bool in kinds
+    if isinstance(value, numbers.Integral):
+        return bool(kinds & {int, float})
+    if isinstance(value, numbers.Real):
+        return float in kinds
+    return str in kinds and isinstance(value, str)
+
+
+def _words(kinds: set[type], none: bool) -> str:
+    names = sorted(k.__name__ for k in kinds) + (["None"] if none else [])
+    return " or ".join(names)
+
+
+def validate_options(backend: Any, bounds: Mapping[str, tuple[float, float]]) -> None:
+    """Raise a :class:`ModelError` naming the first option of the wrong type or out of range.
+
+    Parameters
+    ----------
+    backend : Backend
+        A constructed back-end (its options are the attributes named like its ``__init__``
+        arguments).
+    bounds : mapping option -> (low, high)
+        Closed numeric ranges of options (``(1, inf)`` for a count).
+    """
+    init = type(backend).__init__
+    try:
+        hints = typing.get_type_hints(init)
+    except Exception:  # an unresolvable hint: nothing to check by type
+        hints = {}
+    label = getattr(backend, "name", "") or type(backend).__name__
+    for name in inspect.signature(init).parameters:
+        if name == "self" or not hasattr(backend, name):
+            continue
+        value = getattr(backend, name)
+        allowed = _allowed(hints.get(name))
+        if allowed is not None:
+            kinds, none = allowed
+            if (value is None and not none) or (value is not None and not _matches(value, kinds)):
+                raise ModelError(f"back-end {label!r}: option {name}={value!r} must be "
+                                 f"{_words(kinds, none)}")
+        if name in bounds and value is not None and not isinstance(value, bool):
+            low, high = bounds[name]
+            if not (isinstance(value, int | float) and not math.isnan(value)
+                    and low <= value <= high):
+                raise ModelError(f"back-end {label!r}: option {name}={value!r} must lie in "
+                                 f"[{low:g}, {high:g}]")
