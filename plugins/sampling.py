@@ -2,11 +2,18 @@
 
 Both draw standard normal points in batches from the generator that :meth:`Backend.analyze`
 seeds, evaluate the series-system limit state (``min_j g_j``) on whole batches, and stop at a
-target coefficient of variation or at a budget, whichever comes first.
+target coefficient of variation or at a budget of samples or of time (``max_time_s``), whichever
+comes first.  With a time budget the batches are sized to the clock: the first holds one point,
+and each later one is sized from the measured cost per point to take at most a quarter of the
+time left (and at most ten times the previous one), so that a slow, unvectorised limit state
+overruns the budget by at most one such batch.  A run stopped by the clock returns its estimate
+so far with status ``not_converged``.
 """
 
 from __future__ import annotations
 
+import math
+import time
 from typing import Any
 
 import numpy as np
@@ -26,7 +33,121 @@ from robustrel.plugin import (
     hookimpl,
 )
 
-__all__ = ["ImportanceSampling", "MonteCarlo"]
+__all__ = ["ImportanceSampling", "MonteCarlo", "TimeBudget", "check_time_budget"]
+
+#: Points of the first batch of a run with a time budget (its cost per point is not yet known).
+FIRST_TIMED_BATCH = 1
+#: Largest growth of a timed batch over the previous one (the cost per point may grow).
+BATCH_GROWTH = 10
+#: Share of the time left that one timed batch is sized to take.
+BATCH_TIME_SHARE = 0.25
+
+
+def check_time_budget(max_time_s: float | None) -> None:
+    """Raise a :class:`ModelError` naming ``max_time_s`` unless it is ``None`` or a number > 0.
+
+    Parameters
+    ----------
+    max_time_s : float or None
+        Wall-clock budget of an analysis, seconds.
+    """
+    if max_time_s is None:
+        return
+    if (isinstance(max_time_s, bool) or not isinstance(max_time_s, int | float)
+            or not max_time_s > 0):
+        raise ModelError(f"max_time_s must be a number of seconds > 0 or None, got "
+                         f"{max_time_s!r}")
+
+
+class TimeBudget:
+    """The wall clock of a sampling run: sizes its batches and says when the time is out.
+
+    The clock starts at construction, so work done before the sampling (a design-point search)
+    is charged to the budget.
+
+    Parameters
+    ----------
+    max_time_s : float or None
+        Budget in seconds; ``None`` for no time budget (batches are then ``batch_size``).
+    batch_size : int
+        Largest batch.
+    """
+
+    def __init__(self, max_time_s: float | None, batch_size: int) -> None:
+        check_time_budget(max_time_s)
+        self.max_time_s = None if max_time_s is None else float(max_time_s)
+        self.batch_size = int(batch_size)
+        self.start = time.perf_counter()
+        self.points = 0
+        self.seconds = 0.0
+        self.last = 0
+        self.ran_out = False
+
+    @property
+    def elapsed(self) -> float:
+        """Seconds since the clock started."""
+        return time.perf_counter() - self.start
+
+    @property
+    def remaining(self) -> float:
+        """Seconds left (``inf`` without a budget; negative once overrun)."""
+        return math.inf if self.max_time_s is None else self.max_time_s - self.elapsed
+
+    def per_point(self) -> float | None:
+        """Measured seconds per sampled point, ``None`` before the first batch."""
+        return self.seconds / self.points if self.points else None
+
+    def next_batch(self, samples_left: int) -> int:
+        """Size of the next batch.
+
+        Parameters
+        ----------
+        samples_left : int
+            What is left of the sample budget.
+        """
+        cap = max(1, min(self.batch_size, int(samples_left)))
+        cost = self.per_point()
+        if self.max_time_s is None:
+            return cap
+        if cost is None:
+            return min(cap, FIRST_TIMED_BATCH)
+        fit = BATCH_TIME_SHARE * max(self.remaining, 0.0) / max(cost, 1e-12)
+        return int(max(1, min(cap, fit, BATCH_GROWTH * self.last)))
+
+    def record(self, points: int, seconds: float) -> None:
+        """Charge one batch.
+
+        Parameters
+        ----------
+        points : int
+            Points in the batch.
+        seconds : float
+            Its wall time.
+        """
+        self.points += int(points)
+        self.seconds += float(seconds)
+        self.last = int(points)
+
+    def out(self) -> bool:
+        """Whether the time is out (remembered in ``ran_out``); always False without a budget."""
+        if self.max_time_s is not None and self.remaining <= 0:
+            self.ran_out = True
+        return self.ran_out
+
+    def message(self, n: int) -> str:
+        """The head of the message of a run the clock stopped.
+
+        Parameters
+        ----------
+        n : int
+            Samples drawn.
+        """
+        return f"time budget of {self.max_time_s:g} s ran out after {n} samples"
+
+    def diagnostics(self) -> dict[str, Any]:
+        """What the clock saw, for a result's diagnostics."""
+        return {"max_time_s": self.max_time_s, "time_budget_exhausted": self.ran_out,
+                "sampling_s": self.seconds, "seconds_per_point": self.per_point()}
 
 
 class MonteCarlo(Backend):
@@ -39,9 +160,12 @@ class MonteCarlo(Backend):
     max_samples : int
         Budget of limit-state evaluations.
     batch_size : int
-        Points evaluated per call.
+        Points evaluated per call (the largest batch when ``max_time_s`` is set).
     confidence : float
         Level of the Clopper-Pearson interval.
+    max_time_s : float, optional
+        Wall-clock budget in seconds; when it runs out the estimate so far is returned with
+        status ``not_converged``.
     """
 
     name = "mcs"
@@ -49,41 +173,49 @@ class MonteCarlo(Backend):
     capabilities = Capabilities(cdf=True, correlated_inputs=True, series_systems=True)
 
     def __init__(self, *, target_cov: float = 0.05, max_samples: int = 1_000_000,
-                 batch_size: int = 100_000, confidence: float = 0.95) -> None:
+                 batch_size: int = 100_000, confidence: float = 0.95,
+                 max_time_s: float | None = None) -> None:
         self.target_cov = target_cov
         self.max_samples = max_samples
         self.batch_size = batch_size
         self.confidence = confidence
+        self.max_time_s = max_time_s
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         check_sampling_budget(self.target_cov, self.max_samples, self.batch_size)
+        clock = TimeBudget(self.max_time_s, self.batch_size)
         n = k = 0
         values: list[np.ndarray] = []
         cov = np.inf
-        while n < self.max_samples:
-            m = int(min(self.batch_size, self.max_samples - n))
+        least = min(int(self.batch_size), int(self.max_samples))  # trusted c.o.v. (see below)
+        while n < self.max_samples:  # at least one batch, also when the time is out
+            m = clock.next_batch(self.max_samples - n)
+            t0 = time.perf_counter()
             g = problem.system_g_u(rng.standard_normal((m, problem.n_random)))
+            clock.record(m, time.perf_counter() - t0)
             values.append(g)
             n += m
             k += int(np.count_nonzero(g <= 0))
             p = k / n
             cov = np.sqrt((1 - p) / (n * p)) if k else np.inf
-            if cov <= self.target_cov:
+            if (cov <= self.target_cov and n >= least) or clock.out():
                 break
         p = k / n
         ci = clopper_pearson(k, n, self.confidence)
         messages = []
         status = "converged"
-        if cov > self.target_cov:
+        if cov > self.target_cov or n < least:
             status = "not_converged"
+            head = clock.message(n) if clock.ran_out else "out of budget"
             messages.append(
-                f"out of budget: {k} failures in {n} samples give a coefficient of variation of "
-                f"{cov:.3g} > target {self.target_cov:g}; p <= {ci[1]:.3g} at "
-                f"{self.confidence:.0%} confidence")
+                f"{head}: {k} failures in {n} samples give a coefficient of variation of "
+                f"{cov:.3g} (target {self.target_cov:g}, on at least {least} samples); "
+                f"{ci[0]:.3g} <= p <= {ci[1]:.3g} at {self.confidence:.0%} confidence")
         return ReliabilityResult(
             method=self.method, backend=self.name, status=status, failure_probability=p,
             beta=beta_from_probability(p), ci=ci, messages=tuple(messages),
-            diagnostics={"n_samples": n, "n_failures": k, "cov": float(cov)},
+            diagnostics={"n_samples": n, "n_failures": k, "cov": float(cov),
+                         **clock.diagnostics()},
             cdf=empirical_cdf(np.concatenate(values)))
 
 
@@ -114,6 +246,9 @@ class ImportanceSampling(Backend):
         Share of the samples drawn from the standard normal itself (0 for plain IS).
     confidence : float
         Level of the (normal-approximation) interval.
+    max_time_s : float, optional
+        Wall-clock budget in seconds, the design-point search included; when it runs out the
+        estimate so far is returned with status ``not_converged``.
     """
 
     name = "is"
@@ -122,7 +257,8 @@ class ImportanceSampling(Backend):
 
     def __init__(self, *, target_cov: float = 0.1, max_samples: int = 20_000,
                  batch_size: int = 500, design_point_method: str = "form", window: float = 3.0,
-                 defensive: float = 0.1, confidence: float = 0.95) -> None:
+                 defensive: float = 0.1, confidence: float = 0.95,
+                 max_time_s: float | None = None) -> None:
         self.target_cov = target_cov
         self.max_samples = max_samples
         self.batch_size = batch_size
@@ -130,9 +266,11 @@ class ImportanceSampling(Backend):
         self.window = window
         self.defensive = defensive
         self.confidence = confidence
+        self.max_time_s = max_time_s
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         check_sampling_budget(self.target_cov, self.max_samples, self.batch_size)
+        clock = TimeBudget(self.max_time_s, self.batch_size)
         finder = get_registry().create(self.design_point_method)
         finder.require("design_point")
         form = finder.analyze(problem)
@@ -151,11 +289,14 @@ class ImportanceSampling(Backend):
         n = 0
         s1 = s2 = 0.0
         cov = np.inf
-        while n < self.max_samples:
-            m = int(min(self.batch_size, self.max_samples - n))
+        least = min(int(self.batch_size), int(self.max_samples))  # trusted c.o.v.
+        while n < self.max_samples:  # at least one batch, also when the time is out
+            m = clock.next_batch(self.max_samples - n)
+            t0 = time.perf_counter()
             which = rng.choice(len(centres), size=m, p=np.exp(logw))
             u = centres[which] + rng.standard_normal((m, q))
             g = problem.system_g_u(u)
+            clock.record(m, time.perf_counter() - t0)
             # log phi(u) - log h(u), h = sum_k w_k phi(u - c_k)
             log_h = special.logsumexp(
                 logw[None, :] - 0.5 * ((u[:, None, :] - centres[None]) ** 2).sum(axis=2), axis=1)
@@ -167,24 +308,31 @@ class ImportanceSampling(Backend):
             if p > 0:
                 var = max(s2 / n - p * p, 0.0) / n
                 cov = np.sqrt(var) / p
-                if cov <= self.target_cov:
+                if cov <= self.target_cov and n >= least:
                     break
+            if clock.out():
+                break
         p = s1 / n
         sd = p * cov if np.isfinite(cov) else 0.0
         z = float(stats.norm.ppf(0.5 + self.confidence / 2))
         ci = (max(p - z * sd, 0.0), p + z * sd) if p > 0 else (0.0, 0.0)
         status, messages = "converged", list(form.messages)
-        if cov > self.target_cov:
+        if cov > self.target_cov or n < least:
             status = "not_converged"
-            messages.append(f"out of budget: coefficient of variation {cov:.3g} > target "
-                            f"{self.target_cov:g} after {n} samples")
+            messages.append(
+                f"{clock.message(n)} (the design-point search took {form.elapsed_s:.3g} s of "
+                f"it): coefficient of variation {cov:.3g} (target {self.target_cov:g}, on at "
+                f"least {least} samples)" if clock.ran_out else
+                f"out of budget: coefficient of variation {cov:.3g} > target "
+                f"{self.target_cov:g} after {n} samples")
         return ReliabilityResult(
             method=self.method, backend=self.name, status=status, failure_probability=p,
             beta=beta_from_probability(p), ci=ci, design_points=form.design_points,
             importance=dict(form.importance), messages=tuple(messages),
             diagnostics={"n_samples": n, "cov": float(cov), "n_centres": len(centres),
                          "design_point_evaluations": form.n_evaluations,
-                         "form_probability": form.failure_probability})
+                         "design_point_s": form.elapsed_s,
+                         "form_probability": form.failure_probability, **clock.diagnostics()})
 
 
 @hookimpl
