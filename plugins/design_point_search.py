@@ -1,8 +1,9 @@
 """Every design point of a limit state: the strategies of a FORM analysis in their order.
 
 :func:`search_design_points` runs, on one :class:`~.search_context.SearchContext`, the
-per-component searches (with the pilot), then the saddle restarts, the probe restarts, the
-nested probes and the directional check, each adding the design points it finds.
+per-component searches (with the pilot), then the screen for further design points of one
+function, the saddle restarts, the probe restarts, the nested probes and the directional
+check, each adding the design points it finds.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import numpy as np
 from robustrel.plugin import ReliabilityProblem
 
 from .ihlrf import Search, SearchOptions
+from .multiple_design_points import multiple_design_points
 from .restart_strategies import (
     AXES_MAX,
     AxisBatch,
@@ -58,8 +60,10 @@ def search_design_points(problem: ReliabilityProblem, search: SearchOptions,
     """
     ctx = SearchContext.at_mean(problem, search, strategy)
     component_searches(ctx, best=best)
+    ctx.found += multiple_design_points(ctx)
     if strategy.saddle_check:
         ctx.found += saddle_restarts(ctx)
+    screened = {r["component"] for r in ctx.log.multiple_points or ()}
     q_big = problem.n_random > AXES_MAX
     directional = (strategy.n_directions is None and not q_big) or bool(strategy.n_directions)
     if strategy.n_directions is None and q_big:
@@ -69,8 +73,8 @@ def search_design_points(problem: ReliabilityProblem, search: SearchOptions,
     axes = (AxisBatch.evaluate(problem, 0.95 * best_found)
             if np.isfinite(best_found) and (strategy.n_probes or directional) and not q_big
             else None)
-    if strategy.n_probes:
-        ctx.found += probe_restarts(ctx, axes)
+    if strategy.n_probes:  # the screen's half-axes cover the probes of its components
+        ctx.found += probe_restarts(ctx, axes, skip=screened)
     if strategy.use_nested:
         ctx.found += nested_probes(ctx, _nested_search(search))
     if directional:

@@ -34,6 +34,7 @@ __all__ = [
     "probe_restarts",
     "saddle_restarts",
     "same_point",
+    "sphere_directions",
 ]
 
 #: Above this many random variables FORM's saddle check finds the most negative curvature by
@@ -153,7 +154,8 @@ def saddle_restarts(ctx: SearchContext) -> list[tuple[int, Search]]:
     return extra
 
 
-def probe_restarts(ctx: SearchContext, axes: AxisBatch | None) -> list[tuple[int, Search]]:
+def probe_restarts(ctx: SearchContext, axes: AxisBatch | None,
+                   skip: set[int] | frozenset[int] = frozenset()) -> list[tuple[int, Search]]:
     """Further design points of the components already solved.
 
     For each component with a design point within the window of the best, the component is
@@ -169,13 +171,16 @@ def probe_restarts(ctx: SearchContext, axes: AxisBatch | None) -> list[tuple[int
         The search.
     axes : AxisBatch or None
         The half-axes at 0.95 times the best index, when evaluated already.
+    skip : set of int
+        Components not probed (the screen of
+        :mod:`~robustrel.plugins.multiple_design_points` covered them).
 
     Returns
     -------
     list of (component, Search)
         The new design points found.
     """
-    converged = ctx.converged()
+    converged = [(j, s) for j, s in ctx.converged() if j not in skip]
     if not converged or ctx.strategy.n_probes < 1:
         return []
     best, window = ctx.best_beta(), ctx.strategy.window
@@ -354,8 +359,21 @@ def nested_probes(ctx: SearchContext, search: InnerSearch) -> list[tuple[int, Se
     return extra
 
 
-def _directions(q: int, n_dirs: int) -> np.ndarray:
-    """The ``2 q`` coordinate half-axes, then quasi-random unit directions, ``n_dirs`` in all."""
+def sphere_directions(q: int, n_dirs: int) -> np.ndarray:
+    """The ``2 q`` coordinate half-axes, then quasi-random unit directions (a scrambled Sobol
+    sequence, seed 0, mapped through the normal quantile and normalised), ``n_dirs`` in all.
+
+    Parameters
+    ----------
+    q : int
+        Dimension.
+    n_dirs : int
+        How many directions.
+
+    Returns
+    -------
+    (n_dirs, q) array
+    """
     dirs = [np.eye(q), -np.eye(q)]
     n_extra = max(0, n_dirs - 2 * q)
     if n_extra:
@@ -393,7 +411,7 @@ def directional_check(ctx: SearchContext, axes: AxisBatch | None) -> list[tuple[
         return []
     n_dirs = 2 * q if ctx.strategy.n_directions is None else ctx.strategy.n_directions
     radius = 0.95 * best
-    pts = radius * _directions(q, n_dirs)
+    pts = radius * sphere_directions(q, n_dirs)
     reuse = axes is not None and abs(axes.radius - radius) <= 1e-9 * radius and n_dirs >= 2 * q
     G = np.full((len(pts), problem.n_components), np.inf)
     rest = np.arange(2 * q if reuse else 0, len(pts))

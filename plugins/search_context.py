@@ -36,6 +36,10 @@ class StrategyOptions:
     saddle_check: bool = True
     hessian_step: float = 1e-3
     pilot: bool = True
+    #: Screen for further design points of a component (see
+    #: :mod:`~robustrel.plugins.multiple_design_points`): ``"auto"`` for a limit state that is
+    #: one black-box function, ``"all"`` for every component, ``"off"``.
+    multiple_points: str = "auto"
     #: Whether the analysis takes the whole Hessian at the design points anyway (SORM).
     needs_hessian: bool = False
 
@@ -54,6 +58,7 @@ class SearchLog:
     probe_restarts: list[dict[str, Any]] | None = None
     nested_probes: list[dict[str, Any]] | None = None
     directional_check: dict[str, Any] | None = None
+    multiple_points: list[dict[str, Any]] | None = None
 
     def note(self, message: str) -> None:
         """Add a plain-language message.
@@ -73,7 +78,8 @@ class SearchLog:
                 out[name] = getattr(self, name)
         out["linearised_beta"] = dict(self.linearised_beta)
         out["g_mean"] = list(self.g_mean)
-        for name in ("saddle_restarts", "probe_restarts", "nested_probes", "directional_check"):
+        for name in ("saddle_restarts", "multiple_points", "probe_restarts", "nested_probes",
+                     "directional_check"):
             if getattr(self, name) is not None:
                 out[name] = getattr(self, name)
         return out
