@@ -223,18 +223,29 @@ def test_broken_plugins_are_listed_and_the_others_work(broken_plugins, capsys):
 
 
 # ------------------------------------------------------------------------- compare isolation
-def test_a_backend_that_sleeps_forever_costs_its_timeout_and_only_its_row(problem):
-    timeout = 4.0
+def _compare_with_a_sleeper(problem, timeout):
     t0 = time.perf_counter()
     rows = compare(problem, [Quick(), Sleepy(), Quick(n=2)], timeout_s=timeout)
     wall = time.perf_counter() - t0
-    print(f"compare with a sleeping back-end: {wall:.2f} s for a {timeout:g} s timeout")
-    assert wall <= 1.1 * timeout
+    print(f"compare with a sleeping back-end: {wall:.2f} s for a {timeout:g} s timeout, the "
+          f"sleeper's row {rows[1].wall_s:.2f} s")
     assert [r.backend for r in rows] == ["quick_test", "sleepy_test", "quick_test"]
     assert [r.status for r in rows] == ["converged", "error", "converged"]
     assert f"timed out after {timeout:g} s" in rows[1].message
     assert rows[0].probability == rows[2].probability == 0.1
+    assert timeout <= rows[1].wall_s <= 1.1 * timeout
     assert not multiprocessing.active_children()  # the worker was killed and reaped
+    return wall
+
+
+def test_a_backend_that_sleeps_forever_costs_its_timeout_and_only_its_row(problem):
+    _compare_with_a_sleeper(problem, 2.0)
+
+
+@pytest.mark.slow  # ten seconds: the margin of 10 % covers the other rows and the workers
+def test_compare_with_a_sleeper_finishes_within_its_timeout_plus_10_percent(problem):
+    timeout = 10.0
+    assert _compare_with_a_sleeper(problem, timeout) <= 1.1 * timeout
 
 
 @pytest.mark.parametrize("cls, message", [
