@@ -37,7 +37,8 @@ class Record:
     computed : float
         Ours.
     n_evaluations : int, optional
-        Evaluations of the analysis (beta records).
+        Evaluations of the method (beta records): the check sample robustrel adds to every
+        answer is left out (it is in the result's ``n_evaluations``).
     extra : dict
         Anything else reported with it.
     """
@@ -104,7 +105,7 @@ def reproduce_sdof(*, method: str = "sorm", formula: str = "paraboloid",
                 note = {"status": res.status, "method_note": f"{method!r} reports no design "
                         "point: its system probability is shown, without importance factors"}
                 records += [Record(table, c, "beta", pub["beta"], res.beta,
-                                   n_evaluations=res.n_evaluations, extra=note),
+                                   n_evaluations=res.method_evaluations, extra=note),
                             Record(table, c, "p", pub["p"], res.failure_probability, extra=note)]
                 continue
             # the paper reports the SORM value of the most probable design point (PROBAN, one
@@ -116,7 +117,7 @@ def reproduce_sdof(*, method: str = "sorm", formula: str = "paraboloid",
             system = {"system_beta": res.beta, "system_p": res.failure_probability,
                       "n_design_points": len(res.design_points)}
             records.append(Record(table, c, "beta", pub["beta"], float(-standard_normal.ppf(p1)),
-                                  n_evaluations=res.n_evaluations,
+                                  n_evaluations=res.method_evaluations,
                                   extra={"status": res.status, "wall_s": round(res.elapsed_s, 4),
                                          **system}))
             records.append(Record(table, c, "p", pub["p"], p1,
@@ -290,7 +291,7 @@ def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
                 dp = res.design_points[0]
                 note = {"note": "no design point with the paper's importance pattern; the most "
                                 "probable one is shown"}
-            records += _point_records("8", c, k, pp, dp, names, res.n_evaluations,
+            records += _point_records("8", c, k, pp, dp, names, res.method_evaluations,
                                       {"status": res.status, "label": dp.label,
                                        "pattern_cosine": cos, **note})
         is_res = run(sp.threedof_problem(c, "stability"), "is", seed=0)
@@ -300,7 +301,7 @@ def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
                   "importance_sampling_evaluations": is_res.n_evaluations}
         sys_pub = pub["series"]
         records.append(Record("8", c, "beta", sys_pub["beta"], res.beta,
-                              n_evaluations=res.n_evaluations,
+                              n_evaluations=res.method_evaluations,
                               extra={"design_point": "series", **series}))
         records.append(Record("8", c, "p", sys_pub["p"], res.failure_probability,
                               extra={"design_point": "series", **series}))
@@ -323,7 +324,8 @@ def reproduce_3dof(*, method: str = "sorm", formula: str = "paraboloid",
                 dp = res.design_points[0]
                 system["note"] = ("no design point with the paper's importance pattern; the "
                                   "most probable one is shown")
-            records += _point_records(table, c, None, pub, dp, names, res.n_evaluations, system)
+            records += _point_records(table, c, None, pub, dp, names, res.method_evaluations,
+                                      system)
     records += _nominal_claims()
     if progress:
         progress("text: 1 ms mean delay")
@@ -373,7 +375,7 @@ def delay_1ms_claim(*, method: str = "sorm") -> list[Record]:
             problem = ReliabilityProblem(space, Stability(sp.threedof_loop(ctrl)))
             res = run(problem, method)
             out.append(Record("text", c, f"p_instability_tau_1ms_{variant}", ref[c],
-                              res.failure_probability, n_evaluations=res.n_evaluations,
+                              res.failure_probability, n_evaluations=res.method_evaluations,
                               extra={"beta": res.beta, "status": res.status}))
     return out
 

@@ -20,6 +20,7 @@ from robustrel.plugin import (
     Backend,
     Capabilities,
     DesignPoint,
+    ModelError,
     ReliabilityProblem,
     ReliabilityResult,
     series_system,
@@ -116,6 +117,12 @@ class FORMBackend(Backend):
         searched first, from that point, and its radius bounds the best index from the start
         (so components whose searches wander beyond the window are abandoned before any has
         converged).  Skipped when the caller knows a bound already (the nested search).
+    multiple_points : {"auto", "all", "off"}
+        The screen of directions that finds further design points of one component (several
+        failure regions of one black-box function;
+        :mod:`~robustrel.plugins.multiple_design_points`):
+        ``"auto"`` for a limit state of one component without nested failure modes or
+        untracked functions, ``"all"`` for every component, ``"off"`` never.
     sample_check : int
         Crude points of the sample that checks the answer (and half as many around the design
         points), counted in ``n_evaluations``; 0 switches the check off (see
@@ -143,7 +150,11 @@ class FORMBackend(Backend):
                  n_directions: int | None = None, use_nested: bool = True,
                  n_probes: int = 2, saddle_check: bool = True,
                  hessian_step: float = 1e-3, pilot: bool = True,
-                 sample_check: int = 1000) -> None:
+                 multiple_points: str = "auto", sample_check: int = 1000) -> None:
+        if multiple_points not in ("auto", "all", "off"):
+            raise ModelError(f"multiple_points must be 'auto', 'all' or 'off', got "
+                             f"{multiple_points!r}")
+        self.multiple_points = multiple_points
         self.sample_check = sample_check
         self.max_iterations = max_iterations
         self.pilot = pilot
@@ -172,7 +183,8 @@ class FORMBackend(Backend):
             screening_iterations=self.screening_iterations, window=self.window,
             n_directions=self.n_directions, use_nested=self.use_nested,
             n_probes=self.n_probes, saddle_check=self.saddle_check,
-            hessian_step=self.hessian_step, pilot=self.pilot, needs_hessian=self.needs_hessian)
+            hessian_step=self.hessian_step, pilot=self.pilot, needs_hessian=self.needs_hessian,
+            multiple_points=self.multiple_points)
 
     def form(self, problem: ReliabilityProblem) -> FORMOutcome:
         """Every design point that matters, as records with their gradients and Hessians.

@@ -7,6 +7,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from scipy import special
 
 from robustrel.plugin import (
     DesignPoint,
@@ -19,7 +20,7 @@ from robustrel.plugin import (
 
 from .curvatures import curvatures, hessian
 from .form_backend import FORMBackend
-from .sorm_formulas import FORMULAS, sorm_probabilities
+from .sorm_formulas import FORMULAS, sorm_log_probabilities
 
 __all__ = ["SORMBackend"]
 
@@ -48,13 +49,15 @@ class SORMBackend(FORMBackend):
                  max_components: int | None = None, n_restarts: int = 2,
                  screening_iterations: int = 10, window: float = 3.0,
                  n_directions: int | None = None, use_nested: bool = True,
-                 n_probes: int = 2, saddle_check: bool = True, pilot: bool = True) -> None:
+                 n_probes: int = 2, saddle_check: bool = True, pilot: bool = True,
+                 multiple_points: str = "auto", sample_check: int = 1000) -> None:
         super().__init__(max_iterations=max_iterations, tol_residual=tol_residual,
                          tol_alignment=tol_alignment, gradient_step=gradient_step,
                          max_components=max_components, n_restarts=n_restarts,
                          screening_iterations=screening_iterations, window=window,
                          n_directions=n_directions, use_nested=use_nested, n_probes=n_probes,
-                         saddle_check=saddle_check, hessian_step=hessian_step, pilot=pilot)
+                         saddle_check=saddle_check, hessian_step=hessian_step, pilot=pilot,
+                         multiple_points=multiple_points, sample_check=sample_check)
         self.formula = formula
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
@@ -67,36 +70,42 @@ class SORMBackend(FORMBackend):
         points = outcome.design_points
         status = self.status(points)
         per_formula: dict[str, list[float | None]] = {f: [] for f in FORMULAS}
-        new_points = []
+        new_points: list[DesignPoint] = []
+        log_ps: list[float] = []
         for fp in outcome.points:
             p = fp.design_point
             if p.beta > points[0].beta + self.window:  # far: its FORM probability
                 for f in FORMULAS:
-                    per_formula[f].append(p.probability)
+                    per_formula[f].append(float(standard_normal.logsf(p.beta)))
                 new_points.append(p)
+                log_ps.append(float(standard_normal.logsf(p.beta)))
                 continue
             kappa = curvatures(fp.gradient, fp.hessian if fp.hessian is not None else
                                hessian(problem, p.u, p.component, fp.gradient, self.hessian_step))
             if self._is_saddle(p, kappa, points, messages):
                 continue
-            values, reasons = sorm_probabilities(p.beta, kappa)
+            logs, reasons = sorm_log_probabilities(p.beta, kappa)
             for f in FORMULAS:
-                per_formula[f].append(values[f])
+                per_formula[f].append(logs[f])
             messages += [f"design point {p.label}: {why}" for why in reasons.values()]
-            chosen = values[self.formula]
+            chosen = logs[self.formula]
             if chosen is None:
                 status = "partial"
                 messages.append(f"design point {p.label}: the {self.formula} formula is "
                                 "undefined here; its FORM probability is used instead")
-                chosen = p.probability
+                chosen = float(standard_normal.logsf(p.beta))
             details = dict(p.details)
             details.update({"curvatures": kappa.tolist(), "form_probability": p.probability,
-                            "sorm": {f: values[f] for f in FORMULAS}})
-            new_points.append(DesignPoint(**{**_fields(p), "probability": chosen,
+                            "log_probability": chosen,
+                            "sorm": {f: None if v is None else float(np.exp(v))
+                                     for f, v in logs.items()}})
+            new_points.append(DesignPoint(**{**_fields(p), "probability": float(np.exp(chosen)),
                                              "details": details}))
+            log_ps.append(chosen)
         approximations = _system_approximations(new_points, per_formula)
-        new_points.sort(key=lambda p: -p.probability)  # most probable (by SORM) first
-        betas_eq = [-standard_normal.ppf(p.probability) for p in new_points]
+        order = np.argsort(-np.asarray(log_ps), kind="stable")  # most probable (SORM) first
+        new_points = [new_points[i] for i in order]
+        betas_eq = [float(-special.ndtri_exp(log_ps[i])) for i in order]
         return self._result(self.method, new_points, betas_eq, messages, outcome.diagnostics,
                             approximations=approximations, status=status)
 
@@ -120,14 +129,14 @@ def _system_approximations(points: list[DesignPoint],
                            per_formula: dict[str, list[float | None]]
                            ) -> dict[str, float | None]:
     """The series-system probability by FORM and by each SORM formula (None where a formula
-    was undefined at some point)."""
+    was undefined at some point), from each point's log-probability by that formula."""
     alphas = [p.alpha for p in points]
     out: dict[str, float | None] = {
         "form": series_probability([p.beta for p in points], alphas)}
     for f in FORMULAS:
         vals = per_formula[f]
         out[f] = (None if any(v is None for v in vals) else
-                  series_probability([-standard_normal.ppf(v) for v in vals], alphas))
+                  series_probability([-special.ndtri_exp(v) for v in vals], alphas))
     return out
 
 

@@ -17,7 +17,7 @@ from scipy import integrate
 
 from robustrel.plugin import standard_normal
 
-__all__ = ["FORMULAS", "sorm_probabilities"]
+__all__ = ["FORMULAS", "sorm_log_probabilities", "sorm_probabilities"]
 
 FORMULAS = ("breitung", "hohenbichler", "tvedt", "paraboloid")
 
@@ -27,7 +27,7 @@ def _breitung(beta: float, k: np.ndarray) -> tuple[float | None, str]:
     if np.any(f <= 0):
         return None, (f"Breitung undefined: 1 + beta*kappa <= 0 for kappa = "
                       f"{k[f <= 0].round(4).tolist()} (beta = {beta:.4g})")
-    return float(standard_normal.sf(beta) * np.prod(f ** -0.5)), ""
+    return float(standard_normal.logsf(beta) - 0.5 * np.sum(np.log(f))), ""
 
 
 def _hohenbichler(beta: float, k: np.ndarray) -> tuple[float | None, str]:
@@ -36,7 +36,7 @@ def _hohenbichler(beta: float, k: np.ndarray) -> tuple[float | None, str]:
     if np.any(f <= 0):
         return None, (f"Hohenbichler undefined: 1 + psi(beta)*kappa <= 0 for kappa = "
                       f"{k[f <= 0].round(4).tolist()} (beta = {beta:.4g})")
-    return float(standard_normal.sf(beta) * np.prod(f ** -0.5)), ""
+    return float(standard_normal.logsf(beta) - 0.5 * np.sum(np.log(f))), ""
 
 
 def _tvedt(beta: float, k: np.ndarray) -> tuple[float | None, str]:
@@ -44,16 +44,19 @@ def _tvedt(beta: float, k: np.ndarray) -> tuple[float | None, str]:
     if np.any(f0 <= 0) or np.any(f1 <= 0):
         return None, (f"Tvedt undefined: 1 + beta*kappa <= 0 for kappa = "
                       f"{k[(f0 <= 0) | (f1 <= 0)].round(4).tolist()} (beta = {beta:.4g})")
-    phi, Phi = standard_normal.pdf(beta), standard_normal.sf(beta)
+    # the three terms divided by Phi(-beta), so that they keep their size far in the tail
+    ratio = float(np.exp(standard_normal.logpdf(beta) - standard_normal.logsf(beta)))
     p0 = np.prod(f0 ** -0.5)
-    a1 = Phi * p0
-    a2 = (beta * Phi - phi) * (p0 - np.prod(f1 ** -0.5))
-    a3 = (beta + 1.0) * (beta * Phi - phi) * (
+    a1 = p0
+    a2 = (beta - ratio) * (p0 - np.prod(f1 ** -0.5))
+    a3 = (beta + 1.0) * (beta - ratio) * (
         p0 - np.real(np.prod((1.0 + (beta + 1j) * k.astype(complex)) ** -0.5)))
-    p = float(a1 + a2 + a3)
-    if not 0 < p < 1:
-        return None, f"Tvedt gave {p:.3g}, outside (0, 1), for kappa = {k.round(4).tolist()}"
-    return p, ""
+    factor = float(a1 + a2 + a3)
+    log_p = float(standard_normal.logsf(beta)) + math.log(factor) if factor > 0 else math.inf
+    if not log_p < 0:
+        return None, (f"Tvedt gave {factor * float(standard_normal.sf(beta)):.3g}, outside "
+                      f"(0, 1), for kappa = {k.round(4).tolist()}")
+    return log_p, ""
 
 
 def _paraboloid(beta: float, k: np.ndarray) -> tuple[float | None, str]:
@@ -98,11 +101,12 @@ def _paraboloid(beta: float, k: np.ndarray) -> tuple[float | None, str]:
         return cmath.exp(logv - scale).real
 
     val, err = integrate.quad(integrand, 0.0, np.inf, limit=400, epsabs=0.0, epsrel=1e-10)
-    p = float(val * np.exp(scale) / np.pi)
-    if not (np.isfinite(p) and 0 < p < 1) or abs(err) > 1e-6 * max(abs(val), 1e-300):
-        return None, (f"paraboloid integral did not converge (value {p:.3g}, error estimate "
-                      f"{err:.2g}) for kappa = {k.round(4).tolist()} (beta = {beta:.4g})")
-    return p, ""
+    log_p = math.log(val) + scale - math.log(math.pi) if val > 0 else math.nan
+    if not (np.isfinite(log_p) and log_p < 0) or abs(err) > 1e-6 * max(abs(val), 1e-300):
+        return None, (f"paraboloid integral did not converge (value {math.exp(log_p):.3g}, "
+                      f"error estimate {err:.2g}) for kappa = {k.round(4).tolist()} "
+                      f"(beta = {beta:.4g})")
+    return log_p, ""
 
 
 def _saddle(beta: float, kl: list[float], lo: float, hi: float) -> float:
@@ -132,12 +136,20 @@ _IMPL = {"breitung": _breitung, "hohenbichler": _hohenbichler, "tvedt": _tvedt,
          "paraboloid": _paraboloid}
 
 
-def sorm_probabilities(beta: float, kappa: np.ndarray) -> tuple[dict[str, float | None],
-                                                                 dict[str, str]]:
-    """Failure probability by each formula, and the reason for each refused one.
+def sorm_log_probabilities(beta: float, kappa: np.ndarray
+                           ) -> tuple[dict[str, float | None], dict[str, str]]:
+    """Logarithm of the failure probability by each formula (finite far below the float
+    range), and the reason for each refused one.
 
     For ``beta < 0`` (the mean point fails) the formulas are applied to the safe domain, whose
     index is ``-beta`` and whose curvatures change sign, and ``p = 1 - p_safe``.
+
+    Parameters
+    ----------
+    beta : float
+        Index of the design point.
+    kappa : (q-1,) array
+        Principal curvatures there.
     """
     k = np.asarray(kappa, dtype=float)
     flip = beta < 0
@@ -145,10 +157,26 @@ def sorm_probabilities(beta: float, kappa: np.ndarray) -> tuple[dict[str, float 
     values: dict[str, float | None] = {}
     reasons: dict[str, str] = {}
     for name in FORMULAS:
-        p, why = _IMPL[name](b, kk)
-        if p is not None and flip:
-            p = 1.0 - p
-        values[name] = p
+        log_p, why = _IMPL[name](b, kk)
+        if log_p is not None and flip:
+            log_p = math.log1p(-math.exp(log_p)) if log_p < 0 else -math.inf
+        values[name] = log_p
         if why:
             reasons[name] = why
     return values, reasons
+
+
+def sorm_probabilities(beta: float, kappa: np.ndarray) -> tuple[dict[str, float | None],
+                                                                 dict[str, str]]:
+    """Failure probability by each formula, and the reason for each refused one (see
+    :func:`sorm_log_probabilities`).
+
+    Parameters
+    ----------
+    beta : float
+        Index of the design point.
+    kappa : (q-1,) array
+        Principal curvatures there.
+    """
+    logs, reasons = sorm_log_probabilities(beta, kappa)
+    return {f: None if v is None else math.exp(v) for f, v in logs.items()}, reasons
