@@ -77,6 +77,8 @@ def _bivariate_cdf(h: float, k: float, rho: float) -> float:
     if math.isnan(h) or math.isnan(k) or math.isnan(rho):
         return float("nan")
     rho = min(1.0, max(-1.0, rho))
+    # an argument within 1e-300 of zero is zero (its products with the slope would underflow)
+    h, k = (0.0 if abs(h) < 1e-300 else h), (0.0 if abs(k) < 1e-300 else k)
     if h == -math.inf or k == -math.inf:
         return 0.0
     if h == math.inf or k == math.inf:  # the other one's marginal
@@ -146,6 +148,8 @@ def _union(b: np.ndarray, R: np.ndarray) -> float:
     total = float(p_i[0])
     for i in range(1, len(b)):
         if p_i[i] == 0:  # beyond double precision (beta > 38): adds nothing representable
+            continue
+        if np.any(R[i, :i] > 1.0 - 1e-12):  # the same direction as a nearer one: inside it
             continue
         idx = [i, *range(i)]
         sign = np.ones(i + 1)

@@ -189,6 +189,8 @@ def probe_restarts(ctx: SearchContext, axes: AxisBatch | None,
     for j in dict.fromkeys(j for j, s in converged if s.beta <= best + window):
         known = [s.u for jj, s in converged if jj == j]
         radius = min(float(np.linalg.norm(c)) for c in known)
+        if radius <= 1e-8:  # the mean lies on the surface: no sphere to probe
+            continue
         batch = (axes if axes is not None and abs(axes.radius - 0.95 * radius) <= 1e-9 * radius
                  else AxisBatch.evaluate(ctx.problem, 0.95 * radius))
         dirs = np.array([c / np.linalg.norm(c) for c in known])

@@ -164,10 +164,6 @@ def test_form_does_not_depend_on_the_units_of_g(case: dict, decades: int) -> Non
     assert res.beta == pytest.approx(case["beta"], rel=1e-6, abs=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bug: at beta = 0 (the mean on g = 0) plugins/restart_strategies.py's axis probes divide by "
-    "the design point's norm and the probe radius, both 0: RuntimeWarning 'invalid value "
-    "encountered in divide' (the answer beta = 0 is right)"))
 def test_form_at_beta_zero_is_clean() -> None:
     space = rr.ParameterSpace({"a": rr.normal(1.0, 2.0), "b": rr.normal(-1.0, 1.0)})
     problem = rr.ReliabilityProblem(space, rr.FunctionLimitState(lambda a, b: a + 2 * b + 1.0,
@@ -692,7 +688,7 @@ def test_probability_of_beta_inverts(beta: float) -> None:
 def series_cases(draw: st.DrawFn) -> tuple[np.ndarray, np.ndarray]:
     q = draw(st.integers(1, 4))
     m = draw(st.integers(1, 3))  # (SciPy's multivariate normal CDF for 3+ costs ~0.1 s)
-    betas = draw(_vector(m, -1.0, 6.0, subnormal=False))  # (subnormal: see the xfail below)
+    betas = draw(_vector(m, -1.0, 6.0, subnormal=False))  # (subnormal: tested below)
     alphas = np.array([draw(unit_vectors(q)) for _ in range(m)])
     return betas, alphas
 
@@ -746,9 +742,6 @@ def test_two_component_series_probability_is_exact(b1: float, b2: float, data) -
                                          abs=1e-8)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "bug: robustrel._system._bivariate_cdf's slope() divides by x * s, which underflows to 0 "
-    "for a subnormal index (beta = 5e-324): ZeroDivisionError, or the union 0.75 for 0.676"))
 @pytest.mark.parametrize("a2", [(0.4472136, 0.89442719), (0.89442719, 0.4472136)])
 def test_series_probability_with_a_subnormal_index(a2: tuple[float, float]) -> None:
     """Two half-planes through (next to) the origin: p = 1/2 + angle / (2 pi)."""
