@@ -27,7 +27,7 @@ import numpy as np
 from ._domains import probability_outside
 from ._limit_states import EvaluationCounter, LimitState, LimitStateEvaluator
 from ._parameters import ParameterSpace
-from .errors import ModelError
+from .errors import ModelError, RobustrelError
 
 __all__ = ["ReliabilityProblem"]
 
@@ -150,13 +150,13 @@ class ReliabilityProblem:
         p = self.space.as_mapping(x)
         ok, _ = self.limit_state.physical(p)
         if ok.all():
-            out = self._checked(fn(p))
+            out = self._checked(self._guarded(fn, p))
             self.counter.add(x.shape[0])
             return out
         inside = int(ok.sum())
         out = None
         if inside:
-            part = self._checked(fn(self.space.as_mapping(x[ok])))
+            part = self._checked(self._guarded(fn, self.space.as_mapping(x[ok])))
             out = np.zeros((len(x), *part.shape[1:]))
             out[ok] = part
             self.counter.add(inside)
@@ -164,6 +164,23 @@ class ReliabilityProblem:
             m = None if fn == self.evaluator.evaluate_system else self.n_components
             out = np.zeros(len(x) if m is None else (len(x), m))
         return out
+
+    def _guarded(self, fn: Any, p: Any) -> Any:
+        """``fn(p)``, with an exception from inside the limit state turned into a ModelError
+        that names it and the point (robustrel's own errors pass unchanged)."""
+        try:
+            return fn(p)
+        except RobustrelError:
+            raise
+        except Exception as exc:
+            first = {k: float(np.asarray(v).ravel()[0]) for k, v in list(p.items())[:6]}
+            hint = (" (a function written for one sample at a time needs "
+                    "FunctionLimitState(..., vectorized=False))"
+                    if "truth value of an array" in str(exc) else "")
+            raise ModelError(
+                f"limit state {self.limit_state.name!r} raised {type(exc).__name__}: {exc}"
+                f"{hint}; evaluated at {len(next(iter(p.values())))} point(s), the first "
+                f"{first}") from exc
 
     def _checked(self, values: Any) -> np.ndarray:
         """Real, non-NaN values of the limit state, or a ModelError naming it."""
@@ -229,7 +246,7 @@ class ReliabilityProblem:
         derivatives mapped to u-space."""
         u = np.atleast_2d(np.asarray(u, dtype=float))
         x = self.space.to_physical(u)
-        g, G = fn(self.space.as_mapping(x))
+        g, G = self._guarded(fn, self.space.as_mapping(x))
         self.counter.add(len(u))
         if np.isnan(g).any() or np.isnan(G).any():
             raise ModelError(f"limit state {self.limit_state.name!r} produced NaN")
