@@ -37,7 +37,15 @@ from robustrel.plugin import (
     standard_normal,
 )
 
-from .openturns_translation import SystemFunction, joint_distribution
+from .openturns_translation import (
+    SystemFunction,
+    crude_check,
+    fitted_block,
+    joint_distribution,
+    run_subset,
+    simulate,
+)
+from .sampling import TimeBudget
 
 __all__ = ["OpenTURNSFORM", "OpenTURNSIS", "OpenTURNSMCS", "OpenTURNSSORM", "OpenTURNSSubset",
            "joint_distribution"]
@@ -79,6 +87,8 @@ class OpenTURNSFORM(Backend):
     name = "openturns-form"
     method = "FORM"
     capabilities = Capabilities(design_point=True, importance_factors=True, rare_events=True)
+    #: Step of the event's Hessian (an option of SORM; FORM never asks for the Hessian).
+    hessian_step: float = 1e-3
 
     def __init__(self, *, solver: str = "AbdoRackwitz", max_iterations: int = 100,
                  starting_point: Mapping[str, float] | None = None,
@@ -109,19 +119,22 @@ class OpenTURNSFORM(Backend):
                              f"parameters {list(start)}")
         start.update({k: float(v) for k, v in (self.starting_point or {}).items()})
         solver.setStartingPoint(list(start.values()))
+        if self.starting_point:
+            fn.start = np.array(list(start.values()))  # for the messages of a failed search
         return solver
 
-    def _run(self, problem: ReliabilityProblem, fn: SystemFunction, sorm: bool = False,
-             hessian_step: float = 1e-3) -> tuple[Any, DesignPoint, list[str], dict[str, Any]]:
-        """Run OpenTURNS FORM (or SORM); return its result, the design point and the checks."""
-        event = fn.event(self.gradient_step, hessian_step)
-        algo = (ot.SORM if sorm else ot.FORM)(self._solver(problem, fn), event)
+    def _run(self, problem: ReliabilityProblem,
+             fn: SystemFunction) -> tuple[Any, DesignPoint, list[str], dict[str, Any]]:
+        """Run OpenTURNS FORM; return its result, the design point and the failed checks."""
+        fn.finite = True  # a value that is not finite would poison the search's linear algebra
+        event = fn.event(self.gradient_step, self.hessian_step)
+        algo = ot.FORM(self._solver(problem, fn), event)
         # OpenTURNS raises, losing the point, when the search ends off the limit state; the
         # checks below report that as not_converged instead
         old = ot.ResourceMap.GetAsScalar(LIMIT_STATE_CHECK)
         ot.ResourceMap.SetAsScalar(LIMIT_STATE_CHECK, 1e300)
         try:
-            fn.run(algo)
+            fn.run(algo, f"OpenTURNS FORM with the {self.solver} solver")
         finally:
             ot.ResourceMap.SetAsScalar(LIMIT_STATE_CHECK, old)
         res = algo.getResult()
@@ -146,18 +159,32 @@ class OpenTURNSFORM(Backend):
             beta = -beta
         x = fn.full(xr)[0]
         u = problem.space.to_standard(x[None, :])[0]
-        alpha = u / beta if beta != 0 else u
-        names = problem.space.random_names
         ok, why = problem.is_physical(u[None, :])
         if not ok[0]:
-            messages.append(f"design point lies outside the physical domain: {', '.join(why)}")
+            messages.append(
+                f"design point lies outside the physical domain: {', '.join(why)}; it is not a "
+                "design point of the model: robustrel counts a point outside the domain as a "
+                "failure with g = 0, and the search stopped on that flat region (robustrel's "
+                "'form', or a truncated or lognormal marginal, avoids it)")
+        return res, self._design_point(problem, res, opt, u, x, beta, residual, solved,
+                                       bool(ok[0])), messages, {
+            "g_mean": float(g_mean), "g_design_point": float(g_star),
+            "absolute_error": float(opt.getAbsoluteError()),
+            "constraint_error": float(opt.getConstraintError())}
+
+    def _design_point(self, problem: ReliabilityProblem, res: Any, opt: Any, u: np.ndarray,
+                      x: np.ndarray, beta: float, residual: float, solved: bool,
+                      physical: bool) -> DesignPoint:
+        """The design point of an OpenTURNS FORM result, in robustrel's terms."""
+        alpha = u / beta if beta != 0 else u
+        names = problem.space.random_names
         labels = problem.component_labels
-        dp = DesignPoint(
+        return DesignPoint(
             u=u, x=x, alpha=alpha, beta=beta,
             importance=dict(zip(names, (alpha ** 2).tolist(), strict=True)),
             label=labels[0] if len(labels) == 1 else f"series system of {len(labels)}",
             probability=float(standard_normal.sf(beta)), residual=float(residual),
-            converged=solved and residual <= RESIDUAL_TOLERANCE, physical=bool(ok[0]),
+            converged=solved and residual <= RESIDUAL_TOLERANCE and physical, physical=physical,
             details={
                 "openturns_importance_factors": dict(zip(
                     names, map(float, res.getImportanceFactors()), strict=True)),
@@ -166,13 +193,9 @@ class OpenTURNSFORM(Backend):
                 "solver_calls": int(opt.getCallsNumber()),
                 "solver_status": opt.getStatusMessage(),
             })
-        diag = {"g_mean": float(g_mean), "g_design_point": float(g_star),
-                "absolute_error": float(opt.getAbsoluteError()),
-                "constraint_error": float(opt.getConstraintError())}
-        return res, dp, messages, diag
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
-        _, dp, messages, diag = self._run(problem, SystemFunction(problem))
+        _, dp, messages, diag = self._run(problem, SystemFunction(problem, self.name))
         return ReliabilityResult(
             method=self.method, backend=self.name,
             status="converged" if dp.converged else "not_converged",
@@ -184,13 +207,17 @@ class OpenTURNSFORM(Backend):
 class OpenTURNSSORM(OpenTURNSFORM):
     """OpenTURNS SORM: FORM's design point with the Breitung, Hohenbichler and Tvedt formulas.
 
+    The curvatures (``ot.SORMResult``, what ``ot.SORM`` computes after its search) are asked
+    for only at a physical design point with a finite, non-zero gradient: at any other a NaN
+    Hessian reaches LAPACK inside OpenTURNS, which ends the whole process.
+
     Parameters
     ----------
     formula : {"hohenbichler", "breitung", "tvedt"}
         The formula that gives the answer; all three are in ``approximations``.
     hessian_step : float
         Central-difference step of the Hessian, in standard deviations of each parameter.
-    **form_options
+    solver, max_iterations, starting_point, tolerances, gradient_step
         The options of :class:`OpenTURNSFORM`.
     """
 
@@ -208,15 +235,35 @@ class OpenTURNSSORM(OpenTURNSFORM):
         self.formula = formula
         self.hessian_step = hessian_step
 
+    def _curvatures(self, fn: SystemFunction, res: Any, dp: DesignPoint,
+                    messages: list[str]) -> Any:
+        """OpenTURNS' SORM result at FORM's design point, or None (with a message) where the
+        curvatures cannot be computed safely."""
+        if not dp.physical:
+            messages.append("no curvatures at a design point outside the physical domain")
+            return None
+        event = res.getLimitStateVariable()
+        with fn.guard(f"OpenTURNS SORM (the gradient at the {self.solver} design point)"):
+            grad = np.array(event.getFunction().gradient(res.getPhysicalSpaceDesignPoint()))
+        if not np.linalg.norm(grad) > 0:
+            messages.append("no curvatures: the gradient of the limit state is zero at the "
+                            "design point (the limit state is flat there)")
+            return None
+        with fn.guard("OpenTURNS SORM (the curvatures at the design point)"):
+            return ot.SORMResult(res.getStandardSpaceDesignPoint(), event,
+                                 res.getIsStandardPointOriginInFailureSpace())
+
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         if self.formula not in FORMULAS:
             raise ModelError(f"unknown SORM formula {self.formula!r}; use one of {FORMULAS}")
-        res, dp, messages, diag = self._run(problem, SystemFunction(problem), sorm=True,
-                                            hessian_step=self.hessian_step)
+        fn = SystemFunction(problem, self.name)
+        res, dp, messages, diag = self._run(problem, fn)
+        sres = self._curvatures(fn, res, dp, messages)
         approximations: dict[str, float | None] = {"form": dp.probability}
         for f in FORMULAS:
+            name = f"getEventProbability{f.capitalize()}"
             try:
-                approximations[f] = float(getattr(res, f"getEventProbability{f.capitalize()}")())
+                approximations[f] = None if sres is None else float(getattr(sres, name)())
             except RuntimeError as exc:  # OpenTURNS' NotDefinedException
                 approximations[f] = None
                 messages.append(f"OpenTURNS cannot evaluate the {f} formula: {exc}")
@@ -227,7 +274,7 @@ class OpenTURNSSORM(OpenTURNSFORM):
             messages.append(f"the {self.formula} formula is undefined here; the FORM probability "
                             "is used instead")
             p = dp.probability
-        kappa = [float(k) for k in res.getSortedCurvatures()]
+        kappa = [] if sres is None else [float(k) for k in sres.getSortedCurvatures()]
         details = {**dp.details, "curvatures": kappa, "form_probability": dp.probability,
                    "sorm": {f: approximations[f] for f in FORMULAS}}
         dp = dataclasses.replace(dp, probability=p, details=details)
@@ -239,27 +286,6 @@ class OpenTURNSSORM(OpenTURNSFORM):
 
 
 # ---------------------------------------------------------------------- sampling
-def _simulate(algo: Any, fn: SystemFunction, block_size: int, target_cov: float | None = None,
-              max_samples: int | None = None) -> tuple[float, tuple[float, float], float, int,
-                                                        list[str]]:
-    """Run a simulation algorithm; return p, its 95 % interval, c.o.v., samples, failed checks."""
-    algo.setBlockSize(int(block_size))
-    if target_cov is not None and max_samples is not None:
-        algo.setMaximumCoefficientOfVariation(float(target_cov))
-        algo.setMaximumOuterSampling(max(1, math.ceil(max_samples / block_size)))
-    fn.run(algo)
-    res = algo.getResult()
-    p = float(res.getProbabilityEstimate())
-    cov = float(res.getCoefficientOfVariation()) if p > 0 else math.inf
-    half = float(standard_normal.ppf(0.975)) * p * cov if p > 0 else 0.0
-    n = int(res.getOuterSampling()) * int(res.getBlockSize())
-    messages = []
-    if target_cov is not None and not cov <= target_cov:
-        messages.append(f"out of budget: coefficient of variation {cov:.3g} > target "
-                        f"{target_cov:g} after {n} samples")
-    return p, (max(0.0, p - half), min(1.0, p + half)), cov, n, messages
-
-
 def _sampled(backend: Backend, p: float, ci: tuple[float, float], cov: float, n: int,
              messages: list[str], diag: dict[str, Any], *, notes: tuple[str, ...] = (),
              **extra: Any) -> ReliabilityResult:
@@ -282,7 +308,11 @@ class OpenTURNSMCS(Backend):
     max_samples : int
         Budget of limit-state evaluations.
     block_size : int
-        Points evaluated per call (the stopping rule is checked after each block).
+        Points evaluated per call (the stopping rule is checked after each block); with
+        ``max_time_s`` the largest block, smaller ones being sized to the clock.
+    max_time_s : float, optional
+        Wall-clock budget in seconds (OpenTURNS' ``setMaximumTimeDuration``); when it runs out
+        the estimate so far is returned with status ``not_converged``.
     """
 
     name = "openturns-mcs"
@@ -290,33 +320,43 @@ class OpenTURNSMCS(Backend):
     capabilities = Capabilities(cdf=True, series_systems=True)  # samples the exact union
 
     def __init__(self, *, target_cov: float = 0.05, max_samples: int = 200_000,
-                 block_size: int = 1000) -> None:
+                 block_size: int = 1000, max_time_s: float | None = None) -> None:
         self.target_cov = target_cov
         self.max_samples = max_samples
         self.block_size = block_size
+        self.max_time_s = max_time_s
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         check_sampling_budget(self.target_cov, self.max_samples, self.block_size)
+        clock = TimeBudget(self.max_time_s, self.block_size)
         seed = _seed(rng)
-        fn = SystemFunction(problem, record=True)
+        fn = SystemFunction(problem, self.name, record=True)
         algo = ot.ProbabilitySimulationAlgorithm(fn.event(), ot.MonteCarloExperiment())
-        out = _simulate(algo, fn, self.block_size, self.target_cov, self.max_samples)
+        block, probe = fitted_block(fn, clock, self.block_size)
+        out = simulate(algo, fn, "OpenTURNS Monte Carlo (ProbabilitySimulationAlgorithm)",
+                        block, clock, self.target_cov, self.max_samples)
         cdf = empirical_cdf(np.concatenate(fn.values or [np.empty(0)]))
-        return _sampled(self, *out, {"openturns_seed": seed}, cdf=cdf)
+        diag = {"openturns_seed": seed, "block_size": block, "timing_evaluations": probe,
+                **clock.diagnostics()}
+        return _sampled(self, *out, diag, cdf=cdf)
 
 
 class OpenTURNSIS(Backend):
     """Importance sampling around the OpenTURNS FORM design point, in standard space.
 
     A unit normal density centred at FORM's standard-space design point samples the
-    ``StandardEvent``; the FORM search is part of the cost.
+    ``StandardEvent``; the FORM search is part of the cost (and of the time budget).
 
     Parameters
     ----------
-    target_cov, max_samples, block_size
+    target_cov, max_samples, block_size, max_time_s
         As for :class:`OpenTURNSMCS` (``max_samples`` counts sampling points only).
     solver, max_iterations, gradient_step
         Options of the FORM search (see :class:`OpenTURNSFORM`).
+    sample_check : int
+        Crude points (counted) that check the answer; when their failures are improbable under
+        its interval (a failure region the centre does not cover) the status is not
+        ``converged``.  0 switches the check off.
     """
 
     name = "openturns-is"
@@ -325,47 +365,73 @@ class OpenTURNSIS(Backend):
 
     def __init__(self, *, target_cov: float = 0.1, max_samples: int = 10_000,
                  block_size: int = 100, solver: str = "AbdoRackwitz", max_iterations: int = 100,
-                 gradient_step: float = 1e-5) -> None:
+                 gradient_step: float = 1e-5, max_time_s: float | None = None,
+                 sample_check: int = 1000) -> None:
         self.target_cov = target_cov
         self.max_samples = max_samples
         self.block_size = block_size
         self.solver = solver
         self.max_iterations = max_iterations
         self.gradient_step = gradient_step
+        self.max_time_s = max_time_s
+        self.sample_check = sample_check
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         check_sampling_budget(self.target_cov, self.max_samples, self.block_size)
+        clock = TimeBudget(self.max_time_s, self.block_size)
         form = OpenTURNSFORM(solver=self.solver, max_iterations=self.max_iterations,
                              gradient_step=self.gradient_step)
-        fn = SystemFunction(problem)
+        fn = SystemFunction(problem, self.name)
         res, dp, messages, _ = form._run(problem, fn)
-        n_form = problem.n_evaluations
+        n_form, form_s = problem.n_evaluations, clock.elapsed
         seed = _seed(rng)
         centre = res.getStandardSpaceDesignPoint()
         q = problem.n_random
-        instrumental = ot.Normal(centre, ot.Point(q, 1.0), ot.CorrelationMatrix(q))
-        event = ot.StandardEvent(res.getLimitStateVariable())
-        algo = ot.ProbabilitySimulationAlgorithm(event,
-                                                 ot.ImportanceSamplingExperiment(instrumental))
-        p, ci, cov, n, failed = _simulate(algo, fn, self.block_size, self.target_cov,
-                                          self.max_samples)
-        diag = {"openturns_seed": seed, "form_beta": dp.beta, "form_evaluations": n_form}
+        with fn.guard("OpenTURNS importance sampling (building the instrumental density)"):
+            instrumental = ot.Normal(centre, ot.Point(q, 1.0), ot.CorrelationMatrix(q))
+            event = ot.StandardEvent(res.getLimitStateVariable())
+            algo = ot.ProbabilitySimulationAlgorithm(
+                event, ot.ImportanceSamplingExperiment(instrumental))
+        block, _ = fitted_block(fn, clock, self.block_size)
+        p, ci, cov, n, failed = simulate(
+            algo, fn, "OpenTURNS importance sampling (ProbabilitySimulationAlgorithm)", block,
+            clock, self.target_cov, self.max_samples)
+        if clock.ran_out:
+            failed = [f"{m} (the FORM search took {form_s:.3g} s of it)" for m in failed]
+        n_before = problem.n_evaluations
+        contradiction = None if clock.ran_out else crude_check(fn, self.sample_check, p, ci)
+        failed += [contradiction] if contradiction else []
+        centre_notes = [f"FORM (the sampling centre): {m}" for m in messages]
+        if not dp.converged:  # a wrong centre misses the failure domain, and the c.o.v. with it
+            failed += [*centre_notes, "the sampling centre is not a converged, physical design "
+                       "point: the samples may miss the failure domain, and their coefficient "
+                       "of variation cannot show it"]
+            centre_notes = []
+        diag = {"openturns_seed": seed, "form_beta": dp.beta, "form_evaluations": n_form,
+                "form_s": form_s, "block_size": block, **clock.diagnostics(),
+                "check_evaluations": problem.n_evaluations - n_before}
         return _sampled(self, p, ci, cov, n, failed, diag, design_points=(dp,),
-                        notes=tuple(f"FORM (the sampling centre): {m}" for m in messages),
-                        importance=dict(dp.importance))
+                        notes=tuple(centre_notes), importance=dict(dp.importance))
 
 
 class OpenTURNSSubset(Backend):
     """OpenTURNS subset sampling (``SubsetSampling``, Au and Beck 2001).
+
+    A run whose level thresholds stop falling (a limit state that is constant, or flat, on the
+    way to failure: OpenTURNS would add levels for ever) is stopped and reported.
 
     Parameters
     ----------
     conditional_probability : float
         Target probability of each level given the previous one.
     block_size, max_outer_sampling : int
-        Each level draws ``block_size * max_outer_sampling`` points.
+        Each level draws ``block_size * max_outer_sampling`` points; with ``max_time_s`` the
+        same number in smaller blocks when the clock asks for them.
     proposal_range : float
         Width of the Metropolis-Hastings proposal (OpenTURNS' default 2).
+    max_time_s : float, optional
+        Wall-clock budget in seconds (OpenTURNS' ``setMaximumTimeDuration``); when it runs out
+        the estimate of the levels done so far is returned with status ``not_converged``.
     """
 
     name = "openturns-subset"
@@ -373,29 +439,35 @@ class OpenTURNSSubset(Backend):
     capabilities = Capabilities(rare_events=True, series_systems=True)
 
     def __init__(self, *, conditional_probability: float = 0.1, block_size: int = 100,
-                 max_outer_sampling: int = 10, proposal_range: float = 2.0) -> None:
+                 max_outer_sampling: int = 10, proposal_range: float = 2.0,
+                 max_time_s: float | None = None) -> None:
         self.conditional_probability = conditional_probability
         self.block_size = block_size
         self.max_outer_sampling = max_outer_sampling
         self.proposal_range = proposal_range
+        self.max_time_s = max_time_s
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         if not 0 < self.conditional_probability < 1:
             raise ModelError("conditional_probability must be in (0, 1), got "
                              f"{self.conditional_probability!r}")
         check_sampling_budget(1.0, self.max_outer_sampling, self.block_size)
+        clock = TimeBudget(self.max_time_s, self.block_size)
         seed = _seed(rng)
-        fn = SystemFunction(problem)
-        algo = ot.SubsetSampling(fn.event(), float(self.proposal_range),
-                                 float(self.conditional_probability))
-        algo.setMaximumOuterSampling(int(self.max_outer_sampling))
-        p, ci, cov, n, messages = _simulate(algo, fn, self.block_size)
-        if p <= 0:
+        fn = SystemFunction(problem, self.name, record=True)
+        with fn.guard("OpenTURNS subset sampling (setting it up)"):
+            algo = ot.SubsetSampling(fn.event(), float(self.proposal_range),
+                                     float(self.conditional_probability))
+        block, probe = fitted_block(fn, clock, self.block_size)
+        algo.setBlockSize(block)  # the same points per level, in blocks that fit the clock
+        algo.setMaximumOuterSampling(math.ceil(self.block_size * self.max_outer_sampling / block))
+        p, ci, cov, n, messages = run_subset(algo, fn, "OpenTURNS subset sampling", clock)
+        if p <= 0 and not messages:
             messages.append("no failure was reached")
-        levels = int(algo.getStepsNumber())
-        diag = {"openturns_seed": seed, "levels": levels,
+        diag = {"openturns_seed": seed, "levels": int(algo.getStepsNumber()),
                 "threshold_per_level": list(map(float, algo.getThresholdPerStep())),
-                "cov_per_level": list(map(float, algo.getCoefficientOfVariationPerStep()))}
+                "cov_per_level": list(map(float, algo.getCoefficientOfVariationPerStep())),
+                "block_size": block, "timing_evaluations": probe, **clock.diagnostics()}
         return _sampled(self, p, ci, cov, n, messages, diag)
 
 

@@ -1,20 +1,53 @@
-"""The translation of a robustrel problem into OpenTURNS objects: the random parameters as a
-``JointDistribution`` (normal, lognormal, uniform and truncated normal marginals; a
-``NormalCopula`` for the Gaussian-copula correlation), and the limit state as one counted
-``PythonFunction`` of the random parameters whose value is the series-system value
-``min_j g_j`` (failure: ``g <= 0``)."""
+"""The translation of a robustrel problem into OpenTURNS objects, and of OpenTURNS' errors back.
+
+The random parameters become a ``JointDistribution`` (normal, lognormal, uniform and truncated
+normal marginals; a ``NormalCopula`` for the Gaussian-copula correlation), and the limit state
+one counted, timed ``PythonFunction`` of the random parameters whose value is the series-system
+value ``min_j g_j`` (failure: ``g <= 0``).
+
+Every call into OpenTURNS goes through :meth:`SystemFunction.guard`: an error robustrel raised
+(a :class:`ModelError` of the limit state, say) comes out as it was, although OpenTURNS turns it
+into its own ``RuntimeError`` on the way; any other exception from inside OpenTURNS becomes an
+:class:`AnalysisError` that names the back-end, the algorithm and the likely cause, with the
+original chained.  A value that is not finite is refused before it reaches OpenTURNS' linear
+algebra (a NaN Hessian makes LAPACK end the whole process).
+
+The simulation algorithms are driven here too: with a time budget (``max_time_s``) each block is
+sized from the measured cost per point to take at most a share of the time left, since
+OpenTURNS looks at its clock (``setMaximumTimeDuration``) only between blocks; subset sampling
+is stopped when its level thresholds stall, where OpenTURNS would add levels for ever."""
 
 from __future__ import annotations
 
+import contextlib
 import math
+import re
+import time
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 import openturns as ot
+from scipy import special
 
-from robustrel.plugin import CapabilityError, ReliabilityProblem
+from robustrel.plugin import (
+    AnalysisError,
+    CapabilityError,
+    ModelError,
+    ReliabilityProblem,
+    RobustrelError,
+    clopper_pearson,
+    standard_normal,
+)
 
-__all__ = ["SystemFunction", "joint_distribution"]
+from .sampling import BATCH_TIME_SHARE, TimeBudget
+
+__all__ = ["FOREIGN_ERRORS", "SystemFunction", "crude_check", "fitted_block",
+           "joint_distribution", "run_subset", "simulate"]
+
+#: Exceptions from inside OpenTURNS that become an AnalysisError (robustrel's own pass through).
+FOREIGN_ERRORS = (RuntimeError, TypeError, ValueError, ArithmeticError, LookupError,
+                  np.linalg.LinAlgError)
 
 
 def _scipy_parameters(dist: Any) -> dict[str, float]:
@@ -66,18 +99,48 @@ class SystemFunction:
     """The series-system value of a problem as a function of its random parameters.
 
     Deterministic parameters are inserted at their positions; every call goes through the
-    problem's counter.  With ``record`` the values are kept (for the empirical CDF).
+    problem's counter and is timed.  With ``record`` the values are kept (for the empirical
+    CDF).
+
+    Parameters
+    ----------
+    problem : ReliabilityProblem
+        The (counted) problem.
+    backend : str
+        Name of the back-end, for messages.
+    record : bool
+        Keep every value returned.
+
+    Attributes
+    ----------
+    finite : bool
+        Refuse values that are not finite (a :class:`ModelError`), for the searches and
+        Hessians whose linear algebra they would poison; off for sampling, which counts
+        ``g = -inf`` as a failure like any other.
     """
 
-    def __init__(self, problem: ReliabilityProblem, *, record: bool = False) -> None:
+    def __init__(self, problem: ReliabilityProblem, backend: str = "openturns", *,
+                 record: bool = False) -> None:
         self.problem = problem
+        self.backend = backend
         self.index = [i for i, p in enumerate(problem.space.parameters) if p.is_random]
         self.base = problem.space.means
         self.values: list[np.ndarray] | None = [] if record else None
-        self.error: Exception | None = None
+        self.error: BaseException | None = None
+        self.seconds = 0.0
+        self.points = 0
+        self.start: np.ndarray | None = None  # physical starting point of a search
+        self.joint: ot.Distribution | None = None
+        self.finite = False
 
     def full(self, xr: Any) -> np.ndarray:
-        """Physical vectors (N, n_parameters) from values (N, n_random) of the random ones."""
+        """Physical vectors (N, n_parameters) from values (N, n_random) of the random ones.
+
+        Parameters
+        ----------
+        xr : array_like, shape (N, n_random)
+            Values of the random parameters.
+        """
         xr = np.atleast_2d(np.asarray(xr, dtype=float))
         x = np.tile(self.base, (xr.shape[0], 1))
         x[:, self.index] = xr
@@ -85,31 +148,326 @@ class SystemFunction:
 
     def __call__(self, xr: Any) -> np.ndarray:
         # counted by the problem, one batched system value (min over series components)
+        t0 = time.perf_counter()
         try:
             g = self.problem.system_g_x(self.full(xr))
-        except Exception as exc:  # OpenTURNS turns it into a RuntimeError; run() restores it
+            if self.finite and not np.isfinite(g).all():  # before OpenTURNS' LAPACK
+                bad = self.full(xr)[~np.isfinite(g)][0]
+                raise ModelError(
+                    f"{self.backend}: the limit state is not finite (g = "
+                    f"{g[~np.isfinite(g)][0]}) at x = {np.round(bad, 6).tolist()}; OpenTURNS "
+                    "cannot work with such values")
+        except Exception as exc:  # OpenTURNS turns it into a RuntimeError; guard() restores it
             self.error = exc
             raise
+        finally:
+            self.seconds += time.perf_counter() - t0
+        self.points += len(g)
         if self.values is not None:
             self.values.append(g)
         return g
 
-    def event(self, gradient_step: float = 1e-5, hessian_step: float = 1e-3) -> ot.ThresholdEvent:
-        """The failure event ``g <= 0``; difference steps are in standard deviations."""
-        f = ot.PythonFunction(len(self.index), 1, func=lambda x: [float(self([x])[0])],
-                              func_sample=lambda X: self(np.asarray(X))[:, None])
-        std, ev = self.problem.space.stds[self.index], f.getEvaluation()
-        f.setGradient(ot.CenteredFiniteDifferenceGradient(ot.Point(gradient_step * std), ev))
-        f.setHessian(ot.CenteredFiniteDifferenceHessian(ot.Point(hessian_step * std), ev))
-        joint = joint_distribution(self.problem.space)
-        return ot.ThresholdEvent(ot.CompositeRandomVector(f, ot.RandomVector(joint)),
-                                 ot.LessOrEqual(), 0.0)
+    def cost_per_point(self) -> float | None:
+        """Measured seconds per evaluated point, ``None`` before the first call."""
+        return self.seconds / self.points if self.points else None
 
-    def run(self, algo: Any) -> None:
-        """Run an OpenTURNS algorithm; an error raised by the limit state is re-raised as is."""
-        try:
+    def event(self, gradient_step: float = 1e-5, hessian_step: float = 1e-3) -> ot.ThresholdEvent:
+        """The failure event ``g <= 0``; difference steps are in standard deviations.
+
+        Parameters
+        ----------
+        gradient_step, hessian_step : float
+            Central-difference steps of the gradient and the Hessian.
+        """
+        with self.guard("building the OpenTURNS model of the problem"):
+            f = ot.PythonFunction(len(self.index), 1, func=lambda x: [float(self([x])[0])],
+                                  func_sample=lambda X: self(np.asarray(X))[:, None])
+            std, ev = self.problem.space.stds[self.index], f.getEvaluation()
+            f.setGradient(ot.CenteredFiniteDifferenceGradient(ot.Point(gradient_step * std),
+                                                              ev))
+            f.setHessian(ot.CenteredFiniteDifferenceHessian(ot.Point(hessian_step * std), ev))
+            self.joint = joint_distribution(self.problem.space)
+            return ot.ThresholdEvent(
+                ot.CompositeRandomVector(f, ot.RandomVector(self.joint)), ot.LessOrEqual(), 0.0)
+
+    def run(self, algo: Any, what: str) -> None:
+        """Run an OpenTURNS algorithm under :meth:`guard`.
+
+        Parameters
+        ----------
+        algo : OpenTURNS algorithm
+            Anything with ``run()``.
+        what : str
+            The algorithm, for messages (``"OpenTURNS FORM with the Cobyla solver"``).
+        """
+        with self.guard(what):
             algo.run()
-        except RuntimeError:
-            if self.error is not None:
-                raise self.error from None
+
+    @contextlib.contextmanager
+    def guard(self, what: str,
+              tolerated: Callable[[BaseException], bool] | None = None) -> Iterator[None]:
+        """Translate an exception from inside OpenTURNS.
+
+        An error the limit state raised comes out as it was; an exception ``tolerated`` accepts
+        is swallowed; any other becomes an :class:`AnalysisError` naming the back-end, ``what``
+        and the likely cause.
+
+        Parameters
+        ----------
+        what : str
+            What was being done.
+        tolerated : callable, optional
+            ``tolerated(exc)`` is true for an expected interruption (a time budget).
+        """
+        self.error = None
+        try:
+            yield
+        except RobustrelError:
             raise
+        except FOREIGN_ERRORS as exc:
+            if self.error is not None:  # the limit state's own, wrapped by OpenTURNS
+                raise self.error from None
+            if tolerated is not None and tolerated(exc):
+                return
+            text = " ".join(str(exc).split())
+            raise AnalysisError(f"{self.backend}: {what} failed: {text}; likely cause: "
+                                f"{self.likely_cause(text)}") from exc
+
+    def likely_cause(self, text: str) -> str:
+        """The likely cause of an OpenTURNS failure, read from its message and the problem.
+
+        Parameters
+        ----------
+        text : str
+            The OpenTURNS message.
+        """
+        if "gradient of the level function is zero" in text:
+            return self._zero_gradient(_point(text))
+        if re.search(r"definite positive|positive definite|CorrelationMatrix", text, re.I):
+            return ("the correlation matrix of the random parameters is not positive definite "
+                    "(or not a correlation matrix) in the form OpenTURNS needs")
+        if re.search(r"\bnan\b|\binf\b", text, re.I):
+            return "a value that is not finite reached OpenTURNS' arithmetic"
+        return ("not recognised from the message; robustrel's own back-ends ('form', 'sorm', "
+                "'mcs', 'is') may answer where OpenTURNS stopped")
+
+    def _zero_gradient(self, u: np.ndarray | None) -> str:
+        """Why the gradient is zero at the standard point ``u`` of OpenTURNS."""
+        tail = ("a gradient-based search has no direction to follow there; sample the problem "
+                "('openturns-mcs', 'mcs', 'is'), or try the Cobyla solver or robustrel's 'form'")
+        if u is None or self.joint is None or len(u) != len(self.index):
+            return f"the limit state is flat where the search stood; {tail}"
+        x = self.full(np.array(self.joint.getInverseIsoProbabilisticTransformation()(u)))
+        start = self.base[self.index] if self.start is None else self.start
+        u0 = np.array(self.joint.getIsoProbabilisticTransformation()(start))
+        # OpenTURNS prints the point to 6 significant digits
+        if np.linalg.norm(u - u0) <= 1e-5 * max(1.0, float(np.linalg.norm(u0))):
+            where = "the mean" if self.start is None else "the starting point"
+            return (f"the gradient is zero at {where} (the limit state does not depend on the "
+                    f"random parameters there: it is constant around that point); {tail}")
+        ok, why = self.problem.is_physical(self.problem.space.to_standard(x))
+        if not ok[0]:
+            return (f"the search stepped outside the physical domain ({', '.join(why)}), where "
+                    "robustrel does not evaluate the limit state and counts the point as a "
+                    "failure with g = 0, so the gradient there is zero: the search of the scalar "
+                    "min_j g_j from the mean was drawn to the domain's boundary, not to a design "
+                    "point; give that parameter a truncated or lognormal marginal, or use "
+                    "robustrel's 'form'")
+        return (f"the limit state is flat around the point the search reached (|u| = "
+                f"{float(np.linalg.norm(u)):.3g}); {tail}")
+
+
+def _point(text: str) -> np.ndarray | None:
+    """The point in an OpenTURNS message (``... values=[0.1,-2]``), if there is one."""
+    found = re.findall(r"values=\[([^\]]*)\]", text)
+    if not found:
+        return None
+    try:
+        return np.array([float(v) for v in found[-1].split(",")])
+    except ValueError:
+        return None
+
+
+def fitted_block(fn: SystemFunction, clock: TimeBudget, block_size: int) -> tuple[int, int]:
+    """The block size that fits the clock, and the evaluations spent measuring the cost.
+
+    Without a time budget it is ``block_size``.  With one, the cost per point is that of the
+    calls so far (a FORM search) or of one timed evaluation at the mean, and a block is sized to
+    take at most a share of the time left: OpenTURNS checks the clock between blocks only.
+
+    Parameters
+    ----------
+    fn : SystemFunction
+        The limit state OpenTURNS samples.
+    clock : TimeBudget
+        The analysis' clock.
+    block_size : int
+        The largest block.
+    """
+    if clock.max_time_s is None:
+        return int(block_size), 0
+    cost, probe = fn.cost_per_point(), 0
+    if cost is None:  # one evaluation at the mean, outside the recorded values
+        t0 = time.perf_counter()
+        fn.problem.system_g_x(fn.full(fn.base[fn.index]))
+        cost, probe = time.perf_counter() - t0, 1
+    fit = BATCH_TIME_SHARE * max(clock.remaining, 0.0) / max(cost, 1e-12)
+    return int(max(1, min(int(block_size), fit))), probe
+
+
+def simulate(algo: Any, fn: SystemFunction, what: str, block: int, clock: TimeBudget,
+              target_cov: float, max_samples: int) -> tuple[float, tuple[float, float], float,
+                                                            int, list[str]]:
+    """Run a ``ProbabilitySimulationAlgorithm``; return p, its 95 % interval, c.o.v., samples
+    and failed checks.
+
+    Parameters
+    ----------
+    algo : ot.ProbabilitySimulationAlgorithm
+        The algorithm.
+    fn : SystemFunction
+        The limit state it samples.
+    what : str
+        The algorithm, for messages.
+    block : int
+        Points per block.
+    clock : TimeBudget
+        The analysis' clock (OpenTURNS stops after the block in which it runs out).
+    target_cov : float
+        Target coefficient of variation.
+    max_samples : int
+        Budget of samples.
+    """
+    fn.finite = False  # sampling counts g = -inf as a failure like any other value
+    algo.setBlockSize(int(block))
+    algo.setMaximumCoefficientOfVariation(float(target_cov))
+    algo.setMaximumOuterSampling(max(1, math.ceil(max_samples / block)))
+    if clock.max_time_s is not None:  # checked by OpenTURNS after each block
+        algo.setMaximumTimeDuration(max(clock.remaining, 1e-6))
+    t0 = time.perf_counter()
+    fn.run(algo, what)
+    res = algo.getResult()
+    p = float(res.getProbabilityEstimate())
+    cov = float(res.getCoefficientOfVariation()) if p > 0 else math.inf
+    half = float(standard_normal.ppf(0.975)) * p * cov if p > 0 else 0.0
+    n = int(res.getOuterSampling()) * int(res.getBlockSize())
+    clock.record(n, time.perf_counter() - t0)
+    messages = []
+    if not cov <= target_cov:
+        messages.append(
+            f"{clock.message(n)}: coefficient of variation {cov:.3g} > target {target_cov:g}"
+            if clock.out() and n < max_samples else
+            f"out of budget: coefficient of variation {cov:.3g} > target {target_cov:g} after "
+            f"{n} samples")
+    return p, (max(0.0, p - half), min(1.0, p + half)), cov, n, messages
+
+#: Levels whose thresholds do not fall after which subset sampling is stopped as stalled.
+STALLED_LEVELS = 3
+
+
+def run_subset(algo: Any, fn: SystemFunction, what: str,
+               clock: TimeBudget) -> tuple[float, tuple[float, float], float, int, list[str]]:
+    """Run ``SubsetSampling``, stopped when its levels stall or the clock runs out; return p,
+    its interval, c.o.v., samples and failed checks.
+
+    OpenTURNS adds levels for ever when the thresholds stop falling, and raises (losing its
+    result) when it is stopped; the levels done are read back from the algorithm.
+
+    Parameters
+    ----------
+    algo : ot.SubsetSampling
+        The algorithm, its blocks set.
+    fn : SystemFunction
+        The limit state it samples (recording its values).
+    what : str
+        The algorithm, for messages.
+    clock : TimeBudget
+        The analysis' clock.
+    """
+    fn.finite = False
+    stalled: list[float] = []
+    timed_out: list[bool] = []
+
+    def stop() -> bool:
+        t = list(algo.getThresholdPerStep())
+        if len(t) >= STALLED_LEVELS and t[-1] >= t[-STALLED_LEVELS]:
+            stalled.append(t[-1])
+        return bool(stalled)
+
+    def interrupted(exc: BaseException) -> bool:
+        timed_out.append(clock.max_time_s is not None and "TimeoutException" in str(exc))
+        return bool(stalled) or timed_out[-1]
+
+    algo.setStopCallback(stop)
+    if clock.max_time_s is not None:
+        algo.setMaximumTimeDuration(max(clock.remaining, 1e-6))
+    t0 = time.perf_counter()
+    with fn.guard(what, tolerated=interrupted):
+        algo.run()
+    n = fn.points
+    clock.record(n, time.perf_counter() - t0)
+    if not stalled and not any(timed_out):
+        res = algo.getResult()
+        p = float(res.getProbabilityEstimate())
+        cov = float(res.getCoefficientOfVariation()) if p > 0 else math.inf
+        half = float(standard_normal.ppf(0.975)) * p * cov if p > 0 else 0.0
+        return p, (max(0.0, p - half), min(1.0, p + half)), cov, n, []
+    levels = list(map(float, algo.getProbabilityEstimatePerStep()))
+    thresholds = list(map(float, algo.getThresholdPerStep()))
+    if stalled:
+        return 0.0, (0.0, levels[-1]), math.inf, n, [
+            f"subset sampling stalled: the level threshold stayed at g = {stalled[0]:.6g} for "
+            f"{STALLED_LEVELS} levels ({n} samples) without nearing failure (g <= 0): the limit "
+            "state is constant or flat on the way; no failure was reached, and p is not "
+            f"estimated beyond P(g <= {stalled[0]:.6g}) ~ {levels[-1]:.3g}"]
+    clock.ran_out = True
+    if levels:
+        return levels[-1], (0.0, levels[-1]), math.inf, n, [
+            f"{clock.message(n)} after {len(levels)} level(s) of subset sampling: the estimate "
+            f"so far is P(g <= {thresholds[-1]:.4g}) = {levels[-1]:.3g}, an upper bound of p"]
+    g = np.concatenate(fn.values or [np.empty(0)])  # the first level: crude Monte Carlo
+    k = int(np.count_nonzero(g <= 0))
+    ci = clopper_pearson(k, max(len(g), 1))
+    return k / max(len(g), 1), ci, math.inf, n, [
+        f"{clock.message(n)} in the first level of subset sampling: the estimate so far is "
+        f"crude Monte Carlo, {k} failures in {len(g)} samples"]
+
+
+#: Tail probability below which a crude check sample contradicts a sampled answer.
+CHECK_ALPHA = 1e-3
+
+
+def crude_check(fn: SystemFunction, n: int, p: float, ci: tuple[float, float]) -> str | None:
+    """Check a sampled answer against ``n`` crude points (counted); the contradiction, or None.
+
+    The answer is contradicted when the crude failures are improbable (below
+    :data:`CHECK_ALPHA`) under every p of its interval: importance sampling around one design
+    point misses a failure region it does not cover, and its coefficient of variation cannot
+    show it.
+
+    Parameters
+    ----------
+    fn : SystemFunction
+        The limit state (its joint distribution built).
+    n : int
+        Crude points; 0 for no check.
+    p : float
+        The answer.
+    ci : (float, float)
+        Its interval.
+    """
+    if n <= 0 or fn.joint is None:
+        return None
+    with fn.guard("OpenTURNS sampling of the crude check"):
+        xr = np.array(fn.joint.getSample(int(n)))
+    k = int(np.count_nonzero(fn(xr) <= 0))
+    lo, hi = max(0.0, min(ci[0], p)), min(1.0, max(ci[1], p))
+    if k > 0 and special.bdtrc(k - 1, n, hi) < CHECK_ALPHA:
+        return (f"a crude check of {n} points saw {k} failures where p = {p:.3g} (at most "
+                f"{hi:.3g}) would give {n * hi:.3g}: the answer misses part of the failure "
+                "domain (a design point the sampling centre does not cover); use "
+                "'openturns-subset', robustrel's 'is' or crude sampling")
+    if k < n and special.bdtr(k, n, lo) < CHECK_ALPHA:
+        return (f"a crude check of {n} points saw {k} failures where p = {p:.3g} (at least "
+                f"{lo:.3g}) would give {n * lo:.3g}: the answer is too large")
+    return None

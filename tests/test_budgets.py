@@ -109,8 +109,31 @@ def test_a_first_batch_is_not_trusted_on_its_own(method):
     assert any("time budget of 1e-09 s ran out after 1 samples" in m for m in res.messages)
 
 
-@pytest.mark.parametrize("method", ["mcs", "is"])
+@pytest.mark.parametrize("method", ["openturns-mcs", "openturns-is", "openturns-subset"])
+def test_openturns_sampling_stops_at_its_time_budget_with_its_estimate(method):
+    pytest.importorskip("openturns")
+    # the FORM search of importance sampling is charged to the budget: one second after it
+    search = (robustrel.analyze(slow_problem(), "openturns-form").elapsed_s
+              if method == "openturns-is" else 0.0)
+    budget = round(search + BUDGET_S, 1)
+    res = robustrel.analyze(slow_problem(), method, seed=1, max_samples=10**6, target_cov=1e-3,
+                            max_time_s=budget) if method != "openturns-subset" else \
+        robustrel.analyze(slow_problem(), method, seed=1, max_time_s=budget)
+    _assert_stopped_by_the_clock(res, budget, res.diagnostics.get("form_s", 0.0))
+    n = res.diagnostics["n_samples"]
+    assert n >= 200
+    # OpenTURNS looks at its clock between blocks: they were sized to the clock
+    assert res.diagnostics["block_size"] < n
+    lo, hi = res.ci
+    assert lo <= P_EXACT <= hi, (res.failure_probability, res.ci)
+    assert res.failure_probability == pytest.approx(P_EXACT, rel=0.5)
+
+
+@pytest.mark.parametrize("method", ["mcs", "is", "openturns-mcs", "openturns-is",
+                                    "openturns-subset"])
 @pytest.mark.parametrize("bad", [0, -1.0, "1", float("nan"), True])
 def test_bad_time_budget_names_the_option(method, bad):
+    if method.startswith("openturns"):
+        pytest.importorskip("openturns")
     with pytest.raises(ModelError, match="max_time_s"):
         robustrel.analyze(slow_problem(), method, seed=0, max_time_s=bad)

@@ -10,7 +10,8 @@ from scipy import stats
 
 import robustrel
 import robustrel.plugin
-from robustrel.errors import CapabilityError, ModelError
+from robustrel import design
+from robustrel.errors import AnalysisError, CapabilityError, ModelError
 
 ot = pytest.importorskip("openturns")
 
@@ -84,9 +85,11 @@ def test_sorm_formula_openturns_cannot_evaluate_is_none_with_a_message():
     assert res.status == "partial"
     assert res.failure_probability == pytest.approx(stats.norm.sf(3), rel=1e-6)
     assert any("hohenbichler" in m for m in res.messages)
+    # Breitung's 6.7e-3 is twice the exact 3.23e-3 here; the core's check sample around the
+    # design point may say so, and its status is the core's to set
     res = robustrel.analyze(problem, "openturns-sorm", formula="breitung")
-    assert res.status == "converged"
     assert res.failure_probability == res.approximations["breitung"]
+    assert res.design_points[0].converged
 
 
 @pytest.mark.parametrize("method", SAMPLERS)
@@ -115,7 +118,8 @@ def test_mcs_empirical_cdf_and_out_of_budget():
     short = robustrel.analyze(linear_problem(), "openturns-mcs", seed=1, max_samples=2000)
     assert short.status == "not_converged"
     assert any("out of budget" in m for m in short.messages)
-    assert short.n_evaluations == 2000
+    # the sample budget, plus what the core's checks of the answer evaluated
+    assert short.n_evaluations - short.diagnostics["checks"]["evaluations"] == 2000
 
 
 def test_lognormal_correlated_form_matches_robustrel_form():
@@ -206,13 +210,140 @@ def test_sdof_phase_stability_sorm_reproduces_the_paper():
     assert res.importance["m"] > 0.6 and res.importance["tau"] > 0.25
 
 
-def test_sdof_kalman_stability_form_from_the_mean_finds_the_far_design_point():
+def test_sdof_kalman_stability_form_from_the_mean_is_drawn_outside_the_domain():
     """Known peer failure: one search of the system limit state, started at the mean, follows
-    the least stable mode there (a 0.2 Hz real mode, k only) to beta ~ 13, not the structural
-    mode's 4.82 that robustrel's per-component FORM finds.  The point is flagged non-physical."""
-    res = robustrel.analyze(sp.sdof_problem("kalman", "stability"), "openturns-form")
+    the least stable mode there (a 0.2 Hz real mode, k only) toward k <= 0, past robustrel's
+    per-component design point at beta = 4.82.  Outside the physical domain the limit state is
+    not evaluated (g = 0), the gradient is zero, and OpenTURNS stops with a RuntimeError; it
+    reaches the user as an AnalysisError that names the algorithm and the cause."""
+    with pytest.raises(AnalysisError) as info:
+        robustrel.analyze(sp.sdof_problem("kalman", "stability"), "openturns-form")
+    msg = str(info.value)
+    assert msg.startswith("openturns-form: OpenTURNS FORM with the AbdoRackwitz solver failed: ")
+    assert "likely cause: the search stepped outside the physical domain (k: stiffness" in msg
+    assert isinstance(info.value.__cause__, RuntimeError)
+
+
+# ---------------------------------------------------------------------- errors and honesty
+def constant_problem(value: float):
+    """g = value whatever r and s: the gradient is zero everywhere."""
+    space = robustrel.ParameterSpace({"r": robustrel.normal(10, 1.5), "s": robustrel.normal(5, 1)})
+    return robustrel.ReliabilityProblem(space, robustrel.FunctionLimitState(
+        lambda r, s: value + 0.0 * r, ["r", "s"]))
+
+
+@pytest.mark.parametrize("value", [1.0, -1.0])
+@pytest.mark.parametrize("method, solver", [("openturns-form", "AbdoRackwitz"),
+                                            ("openturns-form", "SQP"),
+                                            ("openturns-sorm", "AbdoRackwitz"),
+                                            ("openturns-is", "AbdoRackwitz")])
+def test_zero_gradient_at_the_mean_is_an_analysis_error_naming_the_algorithm(value, method,
+                                                                             solver):
+    with pytest.raises(AnalysisError) as info:
+        robustrel.analyze(constant_problem(value), method, solver=solver)
+    assert type(info.value) is AnalysisError  # not OpenTURNS' raw RuntimeError
+    msg = str(info.value)
+    assert msg.startswith(f"{method}: OpenTURNS FORM with the {solver} solver failed: ")
+    assert "gradient of the level function is zero" in msg  # OpenTURNS' own words
+    assert ("likely cause: the gradient is zero at the mean (the limit state does not depend "
+            "on the random parameters there" in msg)
+    cause = info.value.__cause__
+    assert isinstance(cause, RuntimeError) and not isinstance(cause, robustrel.RobustrelError)
+
+
+def test_zero_gradient_at_a_starting_point_says_so():
+    with pytest.raises(AnalysisError, match="gradient is zero at the starting point"):
+        robustrel.analyze(constant_problem(1.0), "openturns-form", starting_point={"r": 12.0})
+
+
+@pytest.mark.parametrize("method", ALL)
+def test_a_model_error_raised_inside_the_limit_state_comes_out_as_it_was(method):
+    def g(r, d, s):
+        if np.any(r < 9.0):
+            raise ModelError("this model refuses r < 9")
+        return r + d - s
+
+    space = robustrel.ParameterSpace({"r": robustrel.normal(10.0, 1.5),
+                                      "d": robustrel.deterministic(0.0),
+                                      "s": robustrel.normal(5.0, 1.0)})
+    problem = robustrel.ReliabilityProblem(space, robustrel.FunctionLimitState(g, ["r", "d", "s"]))
+    with pytest.raises(ModelError, match="refuses r < 9") as info:
+        robustrel.analyze(problem, method, seed=0)
+    assert type(info.value) is ModelError
+
+
+def test_subset_sampling_of_a_constant_limit_state_stops_and_says_why():
+    # OpenTURNS alone adds levels at g = 1 for ever
+    res = robustrel.analyze(constant_problem(1.0), "openturns-subset", seed=0)
+    assert res.status == "not_converged"
+    assert res.failure_probability == 0.0
+    assert any(m.startswith("subset sampling stalled: the level threshold stayed at g = 1 for 3 "
+                            "levels") for m in res.messages), res.messages
+    assert res.diagnostics["levels"] == 3
+
+
+def two_component_problem():
+    """Two labelled components, r - s and 2 + r - s (the first always the smaller)."""
+    space = robustrel.ParameterSpace({"r": robustrel.normal(10.0, 1.5),
+                                      "s": robustrel.normal(5.0, 1.0)})
+    ls = robustrel.FunctionLimitState(lambda r, s: np.stack([r - s, 2.0 + r - s], axis=-1),
+                                      ["r", "s"], labels=["first", "second"])
+    return robustrel.ReliabilityProblem(space, ls)
+
+
+@pytest.mark.parametrize("method", ALL)
+def test_several_components_the_scalar_min_is_said_where_it_is_answered(method):
+    res = robustrel.analyze(two_component_problem(), method, seed=2)
+    said = [m for m in res.messages if m.startswith(
+        "answered the series system's scalar value min_j g_j over its 2 components; design "
+        "points of the other components are not reported")]
+    cls = robustrel.plugin.get_registry().get(method)
+    assert len(said) == (0 if cls.capabilities.series_systems else 1), res.messages
+
+
+def two_story_stability():
+    """A two-story shear building under LQR state feedback (gamma = 1) through a Pade model of
+    an 8.5 ms delay: the loop goes unstable beyond about 12 ms, p ~ 1e-3 (robustrel's SORM
+    1.0e-3, OpenTURNS' subset sampling 1.0e-3).  Four modes, a series system."""
+    table = {"m1": (5.6, 0.56), "m2": (5.6, 0.56), "c1": (2.6, 0.26), "c2": (6.3, 0.63),
+             "k1": (5034.0, 503.4), "k2": (10965.0, 1096.5), "tau": (0.0085, 0.00085)}
+    space = robustrel.ParameterSpace({
+        **{n: robustrel.normal(m, sd) for n, (m, sd) in table.items()},
+        "k_c": robustrel.deterministic(2124.0), "alpha": robustrel.deterministic(36.0)})
+    building = robustrel.ShearBuilding(2)
+    gains = design.lqr(building, dict(zip(space.names, space.means, strict=True)), gamma=1.0)
+    loop = robustrel.ClosedLoop(building, gains, robustrel.Delay("tau"))
+    return robustrel.ReliabilityProblem(space, robustrel.Stability(loop))
+
+
+@pytest.fixture(scope="module")
+def two_story():
+    return two_story_stability()
+
+
+def test_a_design_point_outside_the_physical_domain_is_not_converged(two_story):
+    """The issue's 'converged with a non-physical design point': from the mean, AbdoRackwitz
+    runs to k2 = -949 (beta = 11.2, p = 2.5e-29), where g = 0 by robustrel's domain rule."""
+    res = robustrel.analyze(two_story, "openturns-form")
     dp = res.design_points[0]
-    assert res.beta > 10
-    assert dp.importance["k"] > 0.99
-    assert not dp.physical
-    assert any("physical domain" in m for m in res.messages)
+    assert not dp.physical and not dp.converged
+    assert res.status == "not_converged"
+    assert any(m.startswith("design point lies outside the physical domain: k2: stiffness")
+               for m in res.messages), res.messages
+
+
+def test_sorm_at_a_design_point_outside_the_domain_does_not_end_the_process(two_story):
+    # ot.SORM computed the curvatures there: a zero gradient, a NaN Hessian, and LAPACK's
+    # DGEBAL ended the whole Python process with exit code 0
+    res = robustrel.analyze(two_story, "openturns-sorm")
+    assert res.status == "not_converged"
+    assert res.approximations["hohenbichler"] is None and res.approximations["breitung"] is None
+    assert "no curvatures at a design point outside the physical domain" in res.messages
+    assert res.diagnostics["curvatures"] == []
+
+
+def test_importance_sampling_around_a_wrong_centre_is_not_converged(two_story):
+    res = robustrel.analyze(two_story, "openturns-is", seed=0, target_cov=0.5)
+    assert res.status == "not_converged"
+    assert any(m.startswith("the sampling centre is not a converged, physical design point")
+               for m in res.messages), res.messages
