@@ -23,6 +23,7 @@ from ._distributions import (
     truncated_normal,
     uniform,
 )
+from ._domains import Domain, nonnegative, positive
 from ._limit_states import (
     EvaluationCounter,
     FunctionLimitState,
@@ -41,6 +42,7 @@ from .errors import (
     BackendNotFoundError,
     CapabilityError,
     ModelError,
+    ResultError,
     RobustrelError,
 )
 
@@ -54,6 +56,7 @@ __all__ = [
     "Controller",
     "Delay",
     "DesignPoint",
+    "Domain",
     "EvaluationCounter",
     "FunctionLimitState",
     "LTIController",
@@ -66,6 +69,7 @@ __all__ = [
     "RMSResponse",
     "ReliabilityProblem",
     "ReliabilityResult",
+    "ResultError",
     "RobustrelError",
     "ShearBuilding",
     "Stability",
@@ -76,7 +80,9 @@ __all__ = [
     "deterministic",
     "lognormal",
     "marginal",
+    "nonnegative",
     "normal",
+    "positive",
     "rms",
     "truncated_normal",
     "uniform",
