@@ -17,11 +17,18 @@ the probability above 10 % of it, or a surrogate no better than the mean.  Each 
 a message; a validation RMSE above 0.1 standard deviations of g is flagged without changing the
 status.  ``ci`` covers only the surrogate sampling error and is reported only for a trusted
 surrogate (the interval is always in ``diagnostics["surrogate_sampling_ci"]``).
+
+An exception raised inside chaospy (or numpoly, its polynomial library) while building the
+expansion or the rule, sampling, fitting or evaluating becomes an :class:`AnalysisError` naming
+the step and the likely cause, with the original chained; robustrel's own errors (a
+:class:`ModelError` of the limit state) come out as they were.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 from typing import Any
 
 import chaospy
@@ -34,6 +41,7 @@ from robustrel.plugin import (
     ModelError,
     ReliabilityProblem,
     ReliabilityResult,
+    RobustrelError,
     beta_from_probability,
     clopper_pearson,
     hookimpl,
@@ -57,6 +65,36 @@ MAX_QUADRATURE_POINTS = 10**6
 CDF_POINTS = 2000
 #: Samples x expansion terms evaluated at once (bounds the memory of surrogate sampling).
 CHUNK_ENTRIES = 4 * 10**6
+
+
+#: Exceptions from inside chaospy that become an AnalysisError (robustrel's own pass through).
+FOREIGN_ERRORS = (RuntimeError, TypeError, ValueError, ArithmeticError, LookupError,
+                  AssertionError, np.linalg.LinAlgError)
+
+
+@contextlib.contextmanager
+def _inside_chaospy(what: str) -> Iterator[None]:
+    """Translate an exception raised inside chaospy into an AnalysisError naming ``what``."""
+    try:
+        yield
+    except RobustrelError:
+        raise
+    except FOREIGN_ERRORS as exc:
+        raise AnalysisError(f"chaospy-pce: chaospy's {what} failed: {type(exc).__name__}: "
+                            f"{exc}; likely cause: {_likely_cause(exc)}") from exc
+
+
+def _likely_cause(exc: BaseException) -> str:
+    """The likely cause of a chaospy failure, from the kind of exception."""
+    if isinstance(exc, UnicodeError | OverflowError):
+        return ("the order is too high for numpoly, the polynomial library under chaospy, "
+                "whose exponents overflow; use a lower order")
+    if isinstance(exc, np.linalg.LinAlgError):
+        return ("the least-squares or quadrature system is singular or does not converge: "
+                "training values that are huge or badly scaled, or too few distinct training "
+                "points for the terms; rescale the limit state or raise n_training")
+    return ("not recognised from the exception; robustrel's 'mcs', 'form' or 'sorm' may answer "
+            "where the surrogate cannot be built")
 
 
 def _count(value: Any, name: str, minimum: int) -> int:
@@ -144,12 +182,15 @@ class ChaospyPCE(Backend):
                     "lower order")
             if self.n_training is not None:
                 messages.append("n_training is ignored by the quadrature scheme")
-            nodes, weights = chaospy.generate_quadrature(order, dist, rule="gaussian")
+            with _inside_chaospy(f"generate_quadrature (the Gauss-Hermite rule of {order + 1} "
+                                 f"points in {q} dimensions)"):
+                nodes, weights = chaospy.generate_quadrature(order, dist, rule="gaussian")
             messages.append(f"quadrature: the Gauss-Hermite rule of {order + 1} points per "
                             f"dimension costs {order + 1}^{q} = {nodes.shape[1]} limit-state "
                             f"evaluations in {q} dimensions (it grows exponentially with q)")
             y = self._train_values(problem, nodes)
-            approx, coef = chaospy.fit_quadrature(expansion, nodes, weights, y, retall=1)
+            with _inside_chaospy(f"fit_quadrature ({n_terms} terms on {nodes.shape[1]} nodes)"):
+                approx, coef = chaospy.fit_quadrature(expansion, nodes, weights, y, retall=1)
             diag["training"] = {"rule": "gauss-hermite tensor", "points": int(nodes.shape[1])}
             return approx, np.asarray(coef, dtype=float)
         n_train = (2 * n_terms if self.n_training is None
@@ -160,9 +201,13 @@ class ChaospyPCE(Backend):
                 f"expansion in {q} dimensions; least squares would be underdetermined (use at "
                 f"least {n_terms}, better {2 * n_terms})")
         seed = int(rng.integers(0, 2**31 - 1))
-        nodes = np.reshape(dist.sample(n_train, rule="latin_hypercube", seed=seed), (q, n_train))
+        with _inside_chaospy(f"Latin hypercube sampling of {n_train} training points"):
+            nodes = np.reshape(dist.sample(n_train, rule="latin_hypercube", seed=seed),
+                               (q, n_train))
         y = self._train_values(problem, nodes)
-        approx, coef, psi = chaospy.fit_regression(expansion, nodes, y, retall=2)
+        with _inside_chaospy(f"fit_regression (least squares of {n_terms} terms on {n_train} "
+                             "points)"):
+            approx, coef, psi = chaospy.fit_regression(expansion, nodes, y, retall=2)
         coef = np.asarray(coef, dtype=float)
         diag["training"] = {"rule": "latin_hypercube", "points": n_train, "seed": seed,
                             "loo_nrmse": _loo_nrmse(np.asarray(psi, dtype=float), y, coef)}
@@ -211,8 +256,10 @@ class ChaospyPCE(Backend):
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         self._check_options()
         q = problem.n_random
-        dist = chaospy.Iid(chaospy.Normal(0, 1), q)
-        expansion = chaospy.generate_expansion(int(self.order), dist, normed=True)
+        with _inside_chaospy(f"generate_expansion (the order-{int(self.order)} Hermite "
+                             f"expansion in {q} dimension{'s' if q > 1 else ''})"):
+            dist = chaospy.Iid(chaospy.Normal(0, 1), q)
+            expansion = chaospy.generate_expansion(int(self.order), dist, normed=True)
         n_terms = len(expansion)
         messages: list[str] = []
         diag: dict[str, Any] = {"scheme": self.scheme, "order": int(self.order),
@@ -231,7 +278,8 @@ class ChaospyPCE(Backend):
         n, failures, cdf = self._sample(approx, q, n_terms, rng)
         p = failures / n
         ci = clopper_pearson(failures, n)
-        sobol = _first_order_sobol(expansion, coef)
+        with _inside_chaospy("reading the expansion's exponents (first-order Sobol indices)"):
+            sobol = _first_order_sobol(expansion, coef)
         diag.update({
             "n_training": n_train, "n_validation": n_val,
             "surrogate_samples": n, "surrogate_failures": failures,
@@ -261,7 +309,8 @@ class ChaospyPCE(Backend):
 
 def _evaluate(approx: Any, u: np.ndarray) -> np.ndarray:
     """The fitted polynomial at points u (N, q), as an (N,) array (also when it is constant)."""
-    return np.broadcast_to(np.asarray(approx(*u.T), dtype=float), (len(u),)).copy()
+    with _inside_chaospy(f"evaluation of the fitted polynomial at {len(u)} points"):
+        return np.broadcast_to(np.asarray(approx(*u.T), dtype=float), (len(u),)).copy()
 
 
 def _loo_nrmse(psi: np.ndarray, y: np.ndarray, coef: np.ndarray) -> float:

@@ -126,7 +126,8 @@ def test_sdof_lqr_rms_displacement():
     assert res.status == "converged", res.messages
     # the instability region makes g singular (sigma_x -> inf): a large global error is flagged
     assert any("large validation error" in m for m in res.messages)
-    assert res.n_evaluations == 2 * comb(4 + 3, 3) + 1000
+    checks = res.diagnostics["checks"]["evaluations"]  # the core's checks of the answer
+    assert res.n_evaluations - checks == 2 * comb(4 + 3, 3) + 1000
 
 
 def test_sdof_kalman_stability_is_not_trusted():
@@ -163,8 +164,10 @@ def test_evaluation_count_is_training_plus_validation(scheme, n_train):
     calls: list[int] = []
     res = robustrel.analyze(linear_problem(calls=calls), "chaospy-pce", seed=0, order=2,
                             scheme=scheme, n_validation=500, n_surrogate_samples=10**4)
-    assert calls == [n_train, 500]  # the true limit state is called exactly twice
-    assert res.n_evaluations == sum(calls) == n_train + 500
+    # the back-end calls the true limit state exactly twice; the core's checks come after
+    checks = res.diagnostics["checks"]["evaluations"]
+    assert calls[:2] == [n_train, 500] and sum(calls[2:]) == checks
+    assert res.n_evaluations == sum(calls) == n_train + 500 + checks
     assert res.diagnostics["n_training"] == n_train
     assert res.diagnostics["training"]["points"] == n_train
     if scheme == "quadrature":
@@ -173,7 +176,8 @@ def test_evaluation_count_is_training_plus_validation(scheme, n_train):
 
 def test_reported_count_is_training_plus_validation():
     res = ChaospyPCE(order=1, n_surrogate_samples=1000).analyze(linear_problem(), seed=0)
-    assert res.n_evaluations == res.diagnostics["n_training"] + 1000 == 2 * 3 + 1000
+    checks = res.diagnostics["checks"]["evaluations"]
+    assert res.n_evaluations - checks == res.diagnostics["n_training"] + 1000 == 2 * 3 + 1000
 
 
 def test_json_round_trip(linear_result):
@@ -221,3 +225,48 @@ def test_sobol_indices_of_a_quadratic_are_exact():
 def test_ci_message_and_no_design_points(linear_result):
     assert any("surrogate sampling error only" in m for m in linear_result.messages)
     assert linear_result.design_points == ()
+
+
+# ---------------------------------------------------------------------- errors from inside chaospy
+def test_an_order_chaospy_cannot_build_is_an_analysis_error_naming_the_step():
+    # numpoly (chaospy's polynomials) fails on a Hermite expansion of order 70 with a raw
+    # UnicodeDecodeError from its C code
+    space = ParameterSpace({"r": normal(10.0, 1.5)})
+    problem = ReliabilityProblem(space, FunctionLimitState(lambda r: r - 8.0, ["r"]))
+    with pytest.raises(AnalysisError) as info:
+        robustrel.analyze(problem, "chaospy-pce", seed=0, order=70)
+    assert type(info.value) is AnalysisError
+    msg = str(info.value)
+    assert msg.startswith("chaospy-pce: chaospy's generate_expansion (the order-70 Hermite "
+                          "expansion in 1 dimension) failed: UnicodeDecodeError: ")
+    assert "likely cause: the order is too high for numpoly" in msg
+    assert isinstance(info.value.__cause__, UnicodeDecodeError)
+
+
+def test_a_failed_least_squares_fit_is_an_analysis_error_naming_the_step(monkeypatch):
+    # the fault is injected: numpy's least squares raises when its SVD does not converge
+    def fails(*args, **kwargs):
+        raise np.linalg.LinAlgError("SVD did not converge in Linear Least Squares")
+
+    monkeypatch.setattr(chaospy, "fit_regression", fails)
+    with pytest.raises(AnalysisError) as info:
+        robustrel.analyze(linear_problem(), "chaospy-pce", seed=0, order=2)
+    msg = str(info.value)
+    assert msg.startswith("chaospy-pce: chaospy's fit_regression (least squares of 6 terms on "
+                          "12 points) failed: LinAlgError: SVD did not converge")
+    assert "likely cause: the least-squares or quadrature system is singular" in msg
+    assert isinstance(info.value.__cause__, np.linalg.LinAlgError)
+
+
+@pytest.mark.parametrize("scheme", ["regression", "quadrature"])
+def test_a_model_error_raised_inside_the_limit_state_comes_out_as_it_was(scheme):
+    def g(r, s):
+        if np.any(r > 12.0):
+            raise ModelError("this model refuses r > 12")
+        return r - s
+
+    problem = ReliabilityProblem(ParameterSpace({"r": normal(10, 1.5), "s": normal(5, 1)}),
+                                 FunctionLimitState(g, ["r", "s"]))
+    with pytest.raises(ModelError, match="refuses r > 12") as info:
+        robustrel.analyze(problem, "chaospy-pce", seed=0, order=2, scheme=scheme)
+    assert type(info.value) is ModelError
