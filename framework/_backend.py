@@ -23,7 +23,7 @@ from ._options import validate_options
 from ._problem import ReliabilityProblem
 from ._result_checks import CheckReport, check_answer
 from ._results import ReliabilityResult
-from ._sample_check import sample_check
+from ._sample_check import TIME_SHARE, sample_check
 from .errors import AnalysisError, CapabilityError, ModelError, ResultError, RobustrelError
 
 __all__ = ["Backend", "Capabilities"]
@@ -174,7 +174,7 @@ class Backend(ABC):
         if n > 0 and result.ci is None and result.status != "failed":
             rng = np.random.default_rng([0x5A4D, seed] if seed is not None else None)
             reports["sample"] = _guarded(
-                lambda: sample_check(problem, result, n, rng, max(1.0, elapsed)))
+                lambda: sample_check(problem, result, n, rng, max(1.0, TIME_SHARE * elapsed)))
         passed = all(r.passed for r in reports.values())
         status = result.status if passed or result.status != "converged" else "not_converged"
         diag = dict(result.diagnostics)

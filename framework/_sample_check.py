@@ -17,7 +17,8 @@ answer that was not itself sampled (its result has no interval), unless the back
 An answer is contradicted only when it is off by more than :data:`RELATIVE_TOLERANCE` with
 statistical confidence (a binomial tail, or four standard errors, below 1e-3), so that
 approximations within their usual accuracy pass; a contradicted answer cannot be
-``converged``.  The sample stops early at a time limit and says how far it got.
+``converged``.  The sample stops early at a time limit (a quarter of the analysis' own time,
+at least a second) and says how far it got.
 """
 
 from __future__ import annotations
@@ -39,21 +40,31 @@ __all__ = ["RELATIVE_TOLERANCE", "sample_check"]
 RELATIVE_TOLERANCE = 0.25
 #: Significance below which a sample contradicts an answer.
 SIGNIFICANCE = 1e-3
-#: Points per call of the limit state.
+#: Points per call of the limit state: at most, and in the first call.
 _BATCH = 500
+_FIRST = 50
+#: Share of the analysis' own wall time the check may take (at least one second).
+TIME_SHARE = 0.25
 
 
 def _batches(problem: ReliabilityProblem, draw: Any, n: int,
              deadline: float) -> tuple[np.ndarray, np.ndarray]:
     """Points from ``draw(m)`` and their system values, batch by batch, until ``n`` or the
-    deadline."""
+    deadline: a first batch of :data:`_FIRST` points, then batches sized to the time left at
+    the rate the first ones took."""
     us, gs = [], []
-    done = 0
-    while done < n and (done == 0 or time.perf_counter() < deadline):
-        u = draw(min(_BATCH, n - done))
+    done, size = 0, _FIRST
+    while done < n:
+        t0 = time.perf_counter()
+        u = draw(min(size, n - done))
         us.append(u)
         gs.append(problem.system_g_u(u))
         done += len(u)
+        now = time.perf_counter()
+        per_point = max(now - t0, 1e-9) / len(u)
+        size = int(min(_BATCH, (deadline - now) / per_point))
+        if size < 1:
+            break
     return np.concatenate(us), np.concatenate(gs)
 
 
