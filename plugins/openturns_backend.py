@@ -9,8 +9,13 @@ so the evaluation count is true.  Results hold only NumPy and Python values.
 
 These are peers for comparison, used as an OpenTURNS user would: one design-point search of the
 system limit state from the mean, so for a system whose least stable mode at the mean is not the
-one that fails first (the Kalman-filter SDOF loop) FORM lands on a far design point; importance
-sampling centred there, and subset sampling, whose levels follow the same mode, miss it too.
+one that fails first (the Kalman-filter SDOF loop) FORM runs toward a far design point, here out
+of the physical domain; importance sampling centred there, and subset sampling, whose levels
+follow the same mode, miss it too.  What the adapters owe is honesty about it: a design point
+outside the physical domain (where robustrel's rule sets g = 0, a flat region a search can stop
+on) is not ``converged``; importance sampling around such a centre, or contradicted by a small
+crude check, is not ``converged``; an OpenTURNS exception becomes an :class:`AnalysisError`
+naming the algorithm and the likely cause (``openturns_translation``).
 """
 
 from __future__ import annotations
@@ -432,6 +437,10 @@ class OpenTURNSSubset(Backend):
     max_time_s : float, optional
         Wall-clock budget in seconds (OpenTURNS' ``setMaximumTimeDuration``); when it runs out
         the estimate of the levels done so far is returned with status ``not_converged``.
+    target_cov : float
+        Largest coefficient of variation (OpenTURNS' estimate, which leaves out part of the
+        chains' correlation) of a ``converged`` answer.  Subset sampling does not stop on it:
+        the points per level fix the c.o.v., about 0.15 a level for 1000 points.
     """
 
     name = "openturns-subset"
@@ -440,18 +449,19 @@ class OpenTURNSSubset(Backend):
 
     def __init__(self, *, conditional_probability: float = 0.1, block_size: int = 100,
                  max_outer_sampling: int = 10, proposal_range: float = 2.0,
-                 max_time_s: float | None = None) -> None:
+                 max_time_s: float | None = None, target_cov: float = 0.2) -> None:
         self.conditional_probability = conditional_probability
         self.block_size = block_size
         self.max_outer_sampling = max_outer_sampling
         self.proposal_range = proposal_range
         self.max_time_s = max_time_s
+        self.target_cov = target_cov
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         if not 0 < self.conditional_probability < 1:
             raise ModelError("conditional_probability must be in (0, 1), got "
                              f"{self.conditional_probability!r}")
-        check_sampling_budget(1.0, self.max_outer_sampling, self.block_size)
+        check_sampling_budget(self.target_cov, self.max_outer_sampling, self.block_size)
         clock = TimeBudget(self.max_time_s, self.block_size)
         seed = _seed(rng)
         fn = SystemFunction(problem, self.name, record=True)
@@ -464,6 +474,12 @@ class OpenTURNSSubset(Backend):
         p, ci, cov, n, messages = run_subset(algo, fn, "OpenTURNS subset sampling", clock)
         if p <= 0 and not messages:
             messages.append("no failure was reached")
+        elif not messages and not cov <= self.target_cov:
+            per_level = int(self.block_size) * int(self.max_outer_sampling)
+            messages.append(
+                f"coefficient of variation {cov:.3g} > target {self.target_cov:g} after "
+                f"{int(algo.getStepsNumber())} levels of {per_level} points: raise the points "
+                "per level (block_size * max_outer_sampling)")
         diag = {"openturns_seed": seed, "levels": int(algo.getStepsNumber()),
                 "threshold_per_level": list(map(float, algo.getThresholdPerStep())),
                 "cov_per_level": list(map(float, algo.getCoefficientOfVariationPerStep())),

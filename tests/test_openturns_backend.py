@@ -347,3 +347,36 @@ def test_importance_sampling_around_a_wrong_centre_is_not_converged(two_story):
     assert res.status == "not_converged"
     assert any(m.startswith("the sampling centre is not a converged, physical design point")
                for m in res.messages), res.messages
+
+
+def test_importance_sampling_that_misses_a_failure_region_is_caught_by_its_crude_check():
+    """g = 1.5 - |x - 0.01|: two failure regions, p = 0.134; FORM finds the one at x = -1.49,
+    IS around it says 0.078 with a c.o.v. of 0.09 < 0.1; 1000 crude points see 125 failures."""
+    space = robustrel.ParameterSpace({"x": robustrel.normal(0, 1), "y": robustrel.normal(0, 1)})
+    problem = robustrel.ReliabilityProblem(space, robustrel.FunctionLimitState(
+        lambda x, y: 1.5 - np.abs(x - 0.01) + 0.0 * y, ["x", "y"]))
+    unchecked = robustrel.analyze(problem, "openturns-is", seed=0, sample_check=0)
+    assert unchecked.status == "converged"  # what OpenTURNS alone would say
+    assert unchecked.failure_probability < 0.6 * 2 * stats.norm.sf(1.5)
+    res = robustrel.analyze(problem, "openturns-is", seed=0)
+    assert res.failure_probability == unchecked.failure_probability
+    assert res.status == "not_converged"
+    assert any(m.startswith("a crude check of 1000 points saw ") and "misses part of the "
+               "failure domain" in m for m in res.messages), res.messages
+    assert res.diagnostics["check_evaluations"] == 1000
+    assert res.n_evaluations >= unchecked.n_evaluations + 1000
+
+
+def test_subset_sampling_is_converged_only_within_its_target_cov():
+    space = robustrel.ParameterSpace({"x": robustrel.normal(0, 1), "y": robustrel.normal(0, 1)})
+    problem = robustrel.ReliabilityProblem(space, robustrel.FunctionLimitState(
+        lambda x, y: 3.7 - x + 0.0 * y, ["x", "y"]))  # p = 1.08e-4: five levels
+    res = robustrel.analyze(problem, "openturns-subset", seed=0)
+    assert res.diagnostics["coefficient_of_variation"] > 0.2
+    assert res.status == "not_converged"
+    assert any(m.startswith("coefficient of variation ") and "> target 0.2 after " in m
+               for m in res.messages), res.messages
+    more = robustrel.analyze(problem, "openturns-subset", seed=0, block_size=500)
+    assert more.diagnostics["coefficient_of_variation"] <= 0.2
+    assert more.status == "converged", more.messages
+    assert more.failure_probability == pytest.approx(stats.norm.sf(3.7), rel=0.5)
