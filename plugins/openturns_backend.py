@@ -116,6 +116,8 @@ class OpenTURNSFORM(Backend):
         for kind, value in (self.tolerances or {}).items():
             if kind not in TOLERANCES:
                 raise ModelError(f"unknown tolerance {kind!r}; use some of {TOLERANCES}")
+            if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
+                raise ModelError(f"tolerances[{kind!r}] must be a number > 0, got {value!r}")
             getattr(solver, f"setMaximum{kind.capitalize()}Error")(float(value))
         start = dict(zip(problem.space.random_names, fn.base[fn.index], strict=True))
         unknown = set(self.starting_point or {}) - set(start)
@@ -171,8 +173,9 @@ class OpenTURNSFORM(Backend):
                 "design point of the model: robustrel counts a point outside the domain as a "
                 "failure with g = 0, and the search stopped on that flat region (robustrel's "
                 "'form', or a truncated or lognormal marginal, avoids it)")
-        return res, self._design_point(problem, res, opt, u, x, beta, residual, solved,
-                                       bool(ok[0])), messages, {
+        with fn.guard(f"reading the result of OpenTURNS FORM with the {self.solver} solver"):
+            dp = self._design_point(problem, res, opt, u, x, beta, residual, solved, bool(ok[0]))
+        return res, dp, messages, {
             "g_mean": float(g_mean), "g_design_point": float(g_star),
             "absolute_error": float(opt.getAbsoluteError()),
             "constraint_error": float(opt.getConstraintError())}

@@ -161,6 +161,8 @@ def test_unsupported_marginal_and_bad_options_are_refused():
         robustrel.analyze(linear_problem(), "openturns-form", solver="Newton")
     with pytest.raises(ModelError, match="formula"):
         robustrel.analyze(linear_problem(), "openturns-sorm", formula="laplace")
+    with pytest.raises(ModelError, match=r"tolerances\['absolute'\] must be a number > 0"):
+        robustrel.analyze(linear_problem(), "openturns-form", tolerances={"absolute": "tiny"})
 
 
 @pytest.mark.parametrize("method", ALL)
