@@ -66,10 +66,9 @@ class Backend(ABC):
     options in ``option_bounds``, and implement :meth:`_analyze`.  The options are validated
     when the back-end is constructed (:mod:`robustrel._options`).
 
-    Every answer is checked by :meth:`analyze` (:mod:`robustrel._result_checks`) and, when it
-    was not sampled, by a small sample of ``sample_check`` crude points
-    (:mod:`robustrel._sample_check`; a back-end may take ``sample_check`` as an option, 0
-    switches it off).
+    Every answer is checked by :meth:`analyze` (:mod:`robustrel._result_checks`) and by a
+    small sample of ``sample_check`` crude points (:mod:`robustrel._sample_check`; a back-end
+    may take ``sample_check`` as an option; 0, as for crude Monte Carlo, switches it off).
     """
 
     name: ClassVar[str] = ""
@@ -77,8 +76,8 @@ class Backend(ABC):
     capabilities: ClassVar[Capabilities] = Capabilities()
     #: Closed ranges of numeric options, checked at construction.
     option_bounds: ClassVar[Mapping[str, tuple[float, float]]] = {}
-    #: Crude points of the check sample of an answer that was not sampled (0: no check).
-    sample_check: int = 1000
+    #: Crude points of the check sample of an answer (0: no check, as for crude Monte Carlo).
+    sample_check: int = 2000
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -171,16 +170,21 @@ class Backend(ABC):
         reports = {"answer": _guarded(lambda: check_answer(
             problem, result, series_systems=self.capabilities.series_systems))}
         n = int(getattr(self, "sample_check", 0) or 0)
-        if n > 0 and result.ci is None and result.status != "failed":
-            rng = np.random.default_rng([0x5A4D, seed] if seed is not None else None)
-            reports["sample"] = _guarded(
-                lambda: sample_check(problem, result, n, rng, max(1.0, TIME_SHARE * elapsed)))
+        limit = max(1.0, TIME_SHARE * elapsed)
+        budget = getattr(self, "max_time_s", None)
+        if isinstance(budget, int | float) and not isinstance(budget, bool):
+            limit = min(limit, budget - elapsed)  # the check is part of the time budget
+        if n > 0 and result.status != "failed" and limit > 0:
+            # a fixed stream without a seed: a deterministic method keeps a reproducible status
+            rng = np.random.default_rng([0x5A4D, 0 if seed is None else seed])
+            reports["sample"] = _guarded(lambda: sample_check(problem, result, n, rng, limit))
         passed = all(r.passed for r in reports.values())
         status = result.status if passed or result.status != "converged" else "not_converged"
         diag = dict(result.diagnostics)
         diag["checks"] = {k: r.figures for k, r in reports.items()}
         diag["checks"]["evaluations"] = problem.n_evaluations - n0  # (in n_evaluations too)
-        messages = [*result.messages, *(m for r in reports.values() for m in r.messages)]
+        messages = list(dict.fromkeys(  # (an inner analysis' notes may repeat the checks')
+            [*result.messages, *(m for r in reports.values() for m in r.messages)]))
         return dataclasses.replace(result, status=status, messages=tuple(messages),
                                    diagnostics=diag)
 

@@ -1,24 +1,29 @@
-"""A small sample that checks an analytic answer (FORM, SORM, a surrogate) against the problem.
+"""A small sample that checks an answer (FORM, SORM, a surrogate, importance or subset
+sampling) against the problem.
 
 :meth:`Backend.analyze <robustrel._backend.Backend.analyze>` runs :func:`sample_check` on every
-answer that was not itself sampled (its result has no interval), unless the back-end's
-``sample_check`` option is 0.  Two samples are drawn, both counted:
+answer unless the back-end's ``sample_check`` is 0 (crude Monte Carlo, whose answer is such a
+sample already).  Two samples are drawn, both counted:
 
 - **crude**: ``n`` standard normal points.  It sees failure regions that no design point
   covers (a far local design point reported where the near one was missed): too many failures
   for the answer mean the answer missed part of the failure domain, too few mean it covers too
   much.
-- **around the design points**: ``n / 2`` points from unit normals centred on the design points
-  within 3 of the nearest, with a defensive tenth from the standard normal (importance
-  sampling, computed in logarithms so that far tails keep their weights).  It checks the
+  A sampled answer is contradicted only beyond its interval as well: importance sampling
+  centred on one design point misses a region it does not cover, and its coefficient of
+  variation cannot show it.
+- **around the design points** (answers without an interval): ``n / 2`` points from unit
+  normals centred on the design points within 3 of the nearest, with a defensive tenth from
+  the standard normal (importance sampling, computed in logarithms so that far tails keep
+  their weights).  It checks the
   answer where it is made: curvature that the answer ignores, a point that is not a design
   point.
 
-An answer is contradicted only when it is off by more than :data:`RELATIVE_TOLERANCE` with
-statistical confidence (a binomial tail, or four standard errors, below 1e-3), so that
-approximations within their usual accuracy pass; a contradicted answer cannot be
-``converged``.  The sample stops early at a time limit (a quarter of the analysis' own time,
-at least a second) and says how far it got.
+An answer is contradicted only when it is off by more than :data:`RELATIVE_TOLERANCE` (a
+sampled answer: beyond its interval) with statistical confidence (a binomial tail, or four
+standard errors, below 1e-3), so that approximations within their usual accuracy pass; a
+contradicted answer cannot be ``converged``.  The sample stops early at a time limit (a
+quarter of the analysis' own time, at least a second) and says how far it got.
 """
 
 from __future__ import annotations
@@ -82,12 +87,15 @@ def _where(problem: ReliabilityProblem, u: np.ndarray, g: np.ndarray) -> str:
     return f"; its most probable failing point lies at |u| = {np.linalg.norm(u[k]):.3g} ({shown})"
 
 
-def _crude(problem: ReliabilityProblem, p: float, n: int, rng: np.random.Generator,
-           deadline: float, report: CheckReport) -> None:
+def _crude(problem: ReliabilityProblem, result: ReliabilityResult, n: int,
+           rng: np.random.Generator, deadline: float, report: CheckReport) -> None:
     q = problem.n_random
     u, g = _batches(problem, lambda m: rng.standard_normal((m, q)), n, deadline)
     n, k = len(g), int(np.count_nonzero(g <= 0))
+    p = result.failure_probability
     hi_p, lo_p = min(1.0, p * (1 + RELATIVE_TOLERANCE)), p / (1 + RELATIVE_TOLERANCE)
+    if result.ci is not None:  # a sampled answer claims its interval: it is the tolerance
+        hi_p, lo_p = min(1.0, max(result.ci[1], p)), min(result.ci[0], p)
     too_many = k > 0 and stats.binom.sf(k - 1, n, hi_p) < SIGNIFICANCE
     too_few = stats.binom.cdf(k, n, lo_p) < SIGNIFICANCE
     report.figures["crude"] = {"n": n, "failures": k, "p": k / n}
@@ -162,12 +170,10 @@ def sample_check(problem: ReliabilityProblem, result: ReliabilityResult, n: int,
     report = CheckReport()
     t0 = time.perf_counter()
     n0 = problem.n_evaluations
-    p = result.failure_probability
-    _crude(problem, p, n, rng, t0 + time_limit_s / 2, report)
-    if any(np.isfinite(d.beta) for d in result.design_points):
+    _crude(problem, result, n, rng, t0 + time_limit_s / 2, report)
+    if result.ci is None and any(np.isfinite(d.beta) for d in result.design_points):
         _around_points(problem, result, max(n // 2, 1), rng, t0 + time_limit_s, report)
     report.figures["evaluations"] = problem.n_evaluations - n0
-    report.figures["elapsed_s"] = time.perf_counter() - t0
     if report.figures["crude"]["n"] < n:
         report.messages.append(f"the check sample was cut to {report.figures['crude']['n']} "
                                f"crude points by its time limit of {time_limit_s:.3g} s")

@@ -150,7 +150,7 @@ class FORMBackend(Backend):
                  n_directions: int | None = None, use_nested: bool = True,
                  n_probes: int = 2, saddle_check: bool = True,
                  hessian_step: float = 1e-3, pilot: bool = True,
-                 multiple_points: str = "auto", sample_check: int = 1000) -> None:
+                 multiple_points: str = "auto", sample_check: int = 2000) -> None:
         if multiple_points not in ("auto", "all", "off"):
             raise ModelError(f"multiple_points must be 'auto', 'all' or 'off', got "
                              f"{multiple_points!r}")

@@ -44,7 +44,6 @@ from robustrel.plugin import (
 
 from .openturns_translation import (
     SystemFunction,
-    crude_check,
     fitted_block,
     joint_distribution,
     run_subset,
@@ -326,6 +325,7 @@ class OpenTURNSMCS(Backend):
     name = "openturns-mcs"
     method = "MCS"
     capabilities = Capabilities(cdf=True, series_systems=True)  # samples the exact union
+    sample_check = 0  # the answer is a crude sample itself
 
     def __init__(self, *, target_cov: float = 0.05, max_samples: int = 200_000,
                  block_size: int = 1000, max_time_s: float | None = None) -> None:
@@ -362,8 +362,9 @@ class OpenTURNSIS(Backend):
     solver, max_iterations, gradient_step
         Options of the FORM search (see :class:`OpenTURNSFORM`).
     sample_check : int
-        Crude points (counted) that check the answer; when their failures are improbable under
-        its interval (a failure region the centre does not cover) the status is not
+        Crude points (counted) of the check sample every answer gets (see
+        :class:`~robustrel.plugin.Backend`); when their failures are improbable under the
+        interval (a failure region the centre does not cover) the status is not
         ``converged``.  0 switches the check off.
     """
 
@@ -374,7 +375,7 @@ class OpenTURNSIS(Backend):
     def __init__(self, *, target_cov: float = 0.1, max_samples: int = 10_000,
                  block_size: int = 100, solver: str = "AbdoRackwitz", max_iterations: int = 100,
                  gradient_step: float = 1e-5, max_time_s: float | None = None,
-                 sample_check: int = 1000) -> None:
+                 sample_check: int = 2000) -> None:
         self.target_cov = target_cov
         self.max_samples = max_samples
         self.block_size = block_size
@@ -406,9 +407,6 @@ class OpenTURNSIS(Backend):
             clock, self.target_cov, self.max_samples)
         if clock.ran_out:
             failed = [f"{m} (the FORM search took {form_s:.3g} s of it)" for m in failed]
-        n_before = problem.n_evaluations
-        contradiction = None if clock.ran_out else crude_check(fn, self.sample_check, p, ci)
-        failed += [contradiction] if contradiction else []
         centre_notes = [f"FORM (the sampling centre): {m}" for m in messages]
         if not dp.converged:  # a wrong centre misses the failure domain, and the c.o.v. with it
             failed += [*centre_notes, "the sampling centre is not a converged, physical design "
@@ -416,8 +414,7 @@ class OpenTURNSIS(Backend):
                        "of variation cannot show it"]
             centre_notes = []
         diag = {"openturns_seed": seed, "form_beta": dp.beta, "form_evaluations": n_form,
-                "form_s": form_s, "block_size": block, **clock.diagnostics(),
-                "check_evaluations": problem.n_evaluations - n_before}
+                "form_s": form_s, "block_size": block, **clock.diagnostics()}
         return _sampled(self, p, ci, cov, n, failed, diag, design_points=(dp,),
                         notes=tuple(centre_notes), importance=dict(dp.importance))
 

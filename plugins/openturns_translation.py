@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 import openturns as ot
-from scipy import special
 
 from robustrel.plugin import (
     AnalysisError,
@@ -42,7 +41,7 @@ from robustrel.plugin import (
 
 from .sampling import BATCH_TIME_SHARE, TimeBudget
 
-__all__ = ["FOREIGN_ERRORS", "SystemFunction", "crude_check", "fitted_block",
+__all__ = ["FOREIGN_ERRORS", "SystemFunction", "fitted_block",
            "joint_distribution", "run_subset", "simulate"]
 
 #: Exceptions from inside OpenTURNS that become an AnalysisError (robustrel's own pass through).
@@ -431,43 +430,3 @@ def run_subset(algo: Any, fn: SystemFunction, what: str,
     return k / max(len(g), 1), ci, math.inf, n, [
         f"{clock.message(n)} in the first level of subset sampling: the estimate so far is "
         f"crude Monte Carlo, {k} failures in {len(g)} samples"]
-
-
-#: Tail probability below which a crude check sample contradicts a sampled answer.
-CHECK_ALPHA = 1e-3
-
-
-def crude_check(fn: SystemFunction, n: int, p: float, ci: tuple[float, float]) -> str | None:
-    """Check a sampled answer against ``n`` crude points (counted); the contradiction, or None.
-
-    The answer is contradicted when the crude failures are improbable (below
-    :data:`CHECK_ALPHA`) under every p of its interval: importance sampling around one design
-    point misses a failure region it does not cover, and its coefficient of variation cannot
-    show it.
-
-    Parameters
-    ----------
-    fn : SystemFunction
-        The limit state (its joint distribution built).
-    n : int
-        Crude points; 0 for no check.
-    p : float
-        The answer.
-    ci : (float, float)
-        Its interval.
-    """
-    if n <= 0 or fn.joint is None:
-        return None
-    with fn.guard("OpenTURNS sampling of the crude check"):
-        xr = np.array(fn.joint.getSample(int(n)))
-    k = int(np.count_nonzero(fn(xr) <= 0))
-    lo, hi = max(0.0, min(ci[0], p)), min(1.0, max(ci[1], p))
-    if k > 0 and special.bdtrc(k - 1, n, hi) < CHECK_ALPHA:
-        return (f"a crude check of {n} points saw {k} failures where p = {p:.3g} (at most "
-                f"{hi:.3g}) would give {n * hi:.3g}: the answer misses part of the failure "
-                "domain (a design point the sampling centre does not cover); use "
-                "'openturns-subset', robustrel's 'is' or crude sampling")
-    if k < n and special.bdtr(k, n, lo) < CHECK_ALPHA:
-        return (f"a crude check of {n} points saw {k} failures where p = {p:.3g} (at least "
-                f"{lo:.3g}) would give {n * lo:.3g}: the answer is too large")
-    return None

@@ -171,6 +171,7 @@ class MonteCarlo(Backend):
     name = "mcs"
     method = "MCS"
     capabilities = Capabilities(cdf=True, correlated_inputs=True, series_systems=True)
+    sample_check = 0  # the answer is a crude sample itself
 
     def __init__(self, *, target_cov: float = 0.05, max_samples: int = 1_000_000,
                  batch_size: int = 100_000, confidence: float = 0.95,
@@ -273,6 +274,7 @@ class ImportanceSampling(Backend):
         clock = TimeBudget(self.max_time_s, self.batch_size)
         finder = get_registry().create(self.design_point_method)
         finder.require("design_point")
+        finder.sample_check = 0  # this analysis' answer is checked as a whole
         form = finder.analyze(problem)
         problem.counter.add(form.n_evaluations)  # the search is part of this analysis' cost
         points = [p for p in form.design_points

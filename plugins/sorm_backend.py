@@ -50,7 +50,7 @@ class SORMBackend(FORMBackend):
                  screening_iterations: int = 10, window: float = 3.0,
                  n_directions: int | None = None, use_nested: bool = True,
                  n_probes: int = 2, saddle_check: bool = True, pilot: bool = True,
-                 multiple_points: str = "auto", sample_check: int = 1000) -> None:
+                 multiple_points: str = "auto", sample_check: int = 2000) -> None:
         super().__init__(max_iterations=max_iterations, tol_residual=tol_residual,
                          tol_alignment=tol_alignment, gradient_step=gradient_step,
                          max_components=max_components, n_restarts=n_restarts,

@@ -23,6 +23,8 @@ def test_builtin_backends_conform(backend, check):
 class WrongProbability(Backend):
     """A deliberately broken back-end: right bookkeeping, wrong answer (p doubled)."""
 
+    sample_check = 0  # (robustrel's own check sample would flag it: the suite must, too)
+
     name = "broken-double"
     method = "FORM"
     capabilities = Capabilities(design_point=False)

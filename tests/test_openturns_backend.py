@@ -131,8 +131,11 @@ def test_lognormal_correlated_form_matches_robustrel_form():
         lambda r, s, t: r - s - t, ["r", "s", "t"]))
     ours = robustrel.analyze(problem, "form")
     theirs = robustrel.analyze(problem, "openturns-form")
-    assert theirs.status == "converged", theirs.messages
     assert theirs.beta == pytest.approx(ours.beta, abs=1e-3)
+    # both are first-order answers some 50 % above the truth (the lognormal and uniform
+    # marginals bend the surface in u-space): FORM says so, and the checks treat both alike
+    assert theirs.status == ours.status
+    assert any("use SORM" in m for m in ours.messages), ours.messages
     dp = theirs.design_points[0]
     assert np.allclose(dp.u, dp.details["openturns_standard_point"], atol=1e-6)
 
@@ -351,9 +354,10 @@ def test_importance_sampling_around_a_wrong_centre_is_not_converged(two_story):
                for m in res.messages), res.messages
 
 
-def test_importance_sampling_that_misses_a_failure_region_is_caught_by_its_crude_check():
+def test_importance_sampling_that_misses_a_failure_region_is_caught_by_the_check_sample():
     """g = 1.5 - |x - 0.01|: two failure regions, p = 0.134; FORM finds the one at x = -1.49,
-    IS around it says 0.078 with a c.o.v. of 0.09 < 0.1; 1000 crude points see 125 failures."""
+    IS around it says 0.078 with a c.o.v. below 0.1; 2000 crude points see some 270
+    failures."""
     space = robustrel.ParameterSpace({"x": robustrel.normal(0, 1), "y": robustrel.normal(0, 1)})
     problem = robustrel.ReliabilityProblem(space, robustrel.FunctionLimitState(
         lambda x, y: 1.5 - np.abs(x - 0.01) + 0.0 * y, ["x", "y"]))
@@ -363,10 +367,10 @@ def test_importance_sampling_that_misses_a_failure_region_is_caught_by_its_crude
     res = robustrel.analyze(problem, "openturns-is", seed=0)
     assert res.failure_probability == unchecked.failure_probability
     assert res.status == "not_converged"
-    assert any(m.startswith("a crude check of 1000 points saw ") and "misses part of the "
-               "failure domain" in m for m in res.messages), res.messages
-    assert res.diagnostics["check_evaluations"] == 1000
-    assert res.n_evaluations >= unchecked.n_evaluations + 1000
+    assert any(m.startswith("a check sample of 2000 crude points saw ") and "misses part of "
+               "the failure domain" in m for m in res.messages), res.messages
+    assert res.diagnostics["checks"]["sample"]["crude"]["n"] == 2000
+    assert res.n_evaluations >= unchecked.n_evaluations + 2000
 
 
 def test_subset_sampling_is_converged_only_within_its_target_cov():
