@@ -92,7 +92,9 @@ class Backend(ABC):
     def get_options(self) -> dict[str, Any]:
         """The options of this instance, read from the ``__init__`` signature."""
         sig = inspect.signature(type(self).__init__)
-        return {n: getattr(self, n) for n in sig.parameters if n != "self"}
+        named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+        return {n: getattr(self, n) for n, p in sig.parameters.items()
+                if n != "self" and p.kind in named and hasattr(self, n)}
 
     def __repr__(self) -> str:
         opts = ", ".join(f"{k}={v!r}" for k, v in self.get_options().items())

@@ -71,8 +71,9 @@ def validate_options(backend: Any, bounds: Mapping[str, tuple[float, float]]) ->
     except Exception:  # an unresolvable hint: nothing to check by type
         hints = {}
     label = getattr(backend, "name", "") or type(backend).__name__
-    for name in inspect.signature(init).parameters:
-        if name == "self" or not hasattr(backend, name):
+    named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    for name, param in inspect.signature(init).parameters.items():
+        if name == "self" or param.kind not in named or not hasattr(backend, name):
             continue
         value = getattr(backend, name)
         allowed = _allowed(hints.get(name))

@@ -35,9 +35,9 @@ def matrix_derivatives(build: Callable[[Batch], tuple[np.ndarray, ...]], p: Batc
                        with_base: bool = False, stacked: bool = False) -> Any:
     """Central differences of the arrays returned by ``build(p)`` for each parameter in ``names``.
 
-    The step of parameter ``k`` is ``rel_step * max(|p_k|, 1e-3)`` per sample.  ``build`` must
-    act sample by sample (as a closed-loop assembly does): all ``2 len(names)`` perturbed copies
-    of the batch go through it in one call.
+    The step of parameter ``k`` is ``rel_step * |p_k|`` per sample (``rel_step`` where
+    ``p_k = 0``).  ``build`` must act sample by sample (as a closed-loop assembly does): all
+    ``2 len(names)`` perturbed copies of the batch go through it in one call.
 
     The derivatives are a list over the parameters of tuples (one array per array of
     ``build``), or with ``stacked`` a tuple over the arrays of ``build`` of arrays
@@ -78,7 +78,10 @@ def matrix_derivatives_x(build: Callable[[Batch], tuple[np.ndarray, ...]],
     P = len(where)
     # copies ordered (base if asked,) (parameter k, sign +/-, sample): (2 P + b) N samples
     b = 1 if with_base else 0
-    steps = rel_step * np.maximum(np.abs(X[:, where]), 1e-3)  # (N, P)
+    # relative to each value, whatever its units (a mass of 1e-11 is stepped by 1e-17); a
+    # value of exactly 0 gets the absolute step rel_step
+    mag = np.abs(X[:, where])
+    steps = rel_step * np.where(mag > 0, mag, 1.0)  # (N, P)
     Xb = _stepped_copies(X, where, steps, b).reshape(-1, K)
     total = (2 * P + b) * N
     if total <= _BLOCK:  # one call

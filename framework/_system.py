@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import special, stats
+from scipy import integrate, special, stats
 
 from . import _standard_normal as standard_normal
 from .errors import AnalysisError
@@ -131,10 +131,80 @@ def _orthant(upper: np.ndarray, cov: np.ndarray, scale: float) -> float:
     if len(upper) == 2:
         return _bivariate_cdf(float(upper[0] / sd[0]), float(upper[1] / sd[1]),
                               float(cov[0, 1] / (sd[0] * sd[1])))
+    low = _low_rank_orthant(upper, cov, scale)
+    if low is not None:
+        return low
     abseps = max(scale * 1e-6, 1e-300)
     return float(stats.multivariate_normal.cdf(upper, mean=np.zeros(len(upper)), cov=cov,
                                                allow_singular=True, abseps=abseps, releps=1e-6,
                                                maxpts=200_000 * len(upper)))
+
+
+def _low_rank_orthant(upper: np.ndarray, cov: np.ndarray, scale: float) -> float | None:
+    """P(Z <= upper) for a covariance of rank 1 or 2 in more dimensions, or None otherwise.
+
+    More components than random variables (a series system of many design points in a plane)
+    make the orthants singular, where SciPy's randomised integration needs its whole budget
+    and still misses its tolerance.  Writing ``Z = L w`` with ``w`` standard normal of the
+    covariance's rank, the orthant is an interval of ``w`` (rank 1, exact) or a polygon
+    (rank 2: for each ``w1`` an interval of ``w2``, integrated over ``w1`` by
+    :func:`scipy.integrate.quad`)."""
+    lam, vec = np.linalg.eigh(cov)
+    keep = lam > 1e-10 * max(float(lam.max()), 1e-300)
+    r = int(keep.sum())
+    if r > 2 or r == len(upper):
+        return None
+    L = vec[:, keep] * np.sqrt(lam[keep])  # (d, r)
+    tiny = 1e-12 * float(np.abs(L).max())
+
+    def interval(a: np.ndarray, c: np.ndarray) -> tuple[float, float]:
+        """The w with a w <= c for every row: (lo, hi), empty when lo >= hi."""
+        if np.any((np.abs(a) <= tiny) & (c < 0)):
+            return 0.0, 0.0
+        pos, neg = a > tiny, a < -tiny
+        hi = float(np.min(c[pos] / a[pos])) if pos.any() else math.inf
+        lo = float(np.max(c[neg] / a[neg])) if neg.any() else -math.inf
+        return lo, hi
+
+    if r == 1:
+        lo, hi = interval(L[:, 0], upper)
+        return float(max(0.0, special.ndtr(hi) - special.ndtr(lo))) if lo < hi else 0.0
+    flat = np.abs(L[:, 1]) <= tiny  # constraints on w1 alone
+    lo1, hi1 = interval(L[flat, 0], upper[flat]) if flat.any() else (-math.inf, math.inf)
+    if lo1 >= hi1:
+        return 0.0
+    rows = ~flat
+
+    def inner(w1: float) -> float:
+        lo, hi = interval(L[rows, 1], upper[rows] - L[rows, 0] * w1)
+        if lo >= hi:
+            return 0.0
+        return float(np.exp(-0.5 * w1 * w1) / math.sqrt(2 * math.pi)
+                     * (special.ndtr(hi) - special.ndtr(lo)))
+
+    # the polygon's vertices: where the integrand has kinks, and the ends of its support
+    # (quad alone may step over a narrow polygon)
+    A, c = L[rows], upper[rows]
+    corners = []
+    for i in range(len(A)):
+        for j in range(i):
+            M = np.array([A[i], A[j]])
+            if abs(np.linalg.det(M)) > 1e-12:
+                w = np.linalg.solve(M, [c[i], c[j]])
+                if np.all(A @ w <= c + 1e-9 * (1.0 + np.abs(c))) and lo1 <= w[0] <= hi1:
+                    corners.append(float(w[0]))
+    if corners:  # (convex: empty just beyond its extreme vertex, empty beyond it)
+        if inner(min(corners) - 1e-6) == 0.0:
+            lo1 = max(lo1, min(corners))
+        if inner(max(corners) + 1e-6) == 0.0:
+            hi1 = min(hi1, max(corners))
+    lo1, hi1 = max(lo1, -40.0), min(hi1, 40.0)
+    if lo1 >= hi1:
+        return 0.0
+    inside = sorted(w for w in corners if lo1 < w < hi1)
+    val, _ = integrate.quad(inner, lo1, hi1, points=inside[:100] or None, limit=400,
+                            epsabs=max(scale * 1e-9, 1e-300), epsrel=1e-9)
+    return float(min(max(val, 0.0), 1.0))
 
 
 def _bivariate_tail(b1: float, b2: float, rho: float) -> float:

@@ -103,13 +103,14 @@ def smallest_curvature(problem: ReliabilityProblem, u: np.ndarray, component: in
                        grad: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     """The most negative principal curvature and its direction, by Lanczos iteration
     (:func:`scipy.sparse.linalg.eigsh`) on the tangent-projected Hessian, each product a
-    difference of exact gradients (one evaluation): in many dimensions far fewer than the
-    ``q`` a full Hessian needs.  Where ARPACK fails, the whole Hessian is taken.
+    difference of gradients (one evaluation with an exact gradient, ``2 q + 1`` by central
+    differences): in many dimensions far fewer than a full Hessian needs.  Where ARPACK
+    fails, the whole Hessian is taken.
 
     Parameters
     ----------
     problem : ReliabilityProblem
-        Counts the evaluations (needs an exact gradient).
+        Counts the evaluations.
     u : (q,) array
         The point.
     component : int
@@ -136,8 +137,12 @@ def smallest_curvature(problem: ReliabilityProblem, u: np.ndarray, component: in
         size = float(np.linalg.norm(v))
         if size == 0:
             return np.zeros(q)
-        _, J = problem.gradients_u((u + h * v / size)[None, :])
-        return project((J[0, component] - grad) * (size / h)) / norm
+        at = u + h * v / size
+        if problem.has_exact_gradient:
+            g_at = problem.gradients_u(at[None, :])[1][0, component]
+        else:  # central differences: 2 q + 1 points a product, still far below a Hessian's
+            g_at = problem.gradient_u(at, components=[component])[1][0]
+        return project((g_at - grad) * (size / h)) / norm
 
     op = LinearOperator((q, q), matvec=matvec, dtype=float)
     v0 = project(np.random.default_rng(0).standard_normal(q))  # never the normal itself

@@ -201,7 +201,16 @@ class FORMBackend(Backend):
         ctx = search_design_points(problem, self.search_options(), self.strategy_options())
         _search_failing_at_mean(ctx)
         points = self._design_points(ctx)
-        return FORMOutcome(tuple(points), ctx.log.messages, ctx.log.to_diagnostics())
+        diag = ctx.log.to_diagnostics()
+        if len(points) > MAX_SERIES_POINTS:
+            diag["design_points_dropped"] = len(points) - MAX_SERIES_POINTS
+            ctx.log.note(
+                f"{len(points)} design points were found; the series system keeps the "
+                f"{MAX_SERIES_POINTS} nearest: a failure surface with a continuum of design "
+                "points (a sphere about the mean) is beyond a design-point method, use a "
+                "sampling back-end")
+            points = points[:MAX_SERIES_POINTS]
+        return FORMOutcome(tuple(points), ctx.log.messages, diag)
 
     def _design_points(self, ctx: SearchContext) -> list[FORMPoint]:
         """The records of the searches kept (unconverged ones only when their residual is
@@ -264,6 +273,8 @@ class FORMBackend(Backend):
                 status: str | None = None) -> ReliabilityResult:
         sysr = series_system(betas, [p.alpha for p in points])
         diag = dict(diag)
+        if diag.get("design_points_dropped"):
+            status = "not_converged"
         diag["series_system"] = sysr.to_dict()
         diag["n_design_points"] = len(points)
         names = list(points[0].importance)
@@ -301,6 +312,10 @@ class FORMBackend(Backend):
         return self._result(self.method, points, [p.beta for p in points], messages, diag)
 
 
+#: Most design points combined in a series system (its multinormal integral grows steeply
+#: with their number; more than this many describe a surface FORM cannot represent).
+MAX_SERIES_POINTS = 12
+
 #: Relative change of the answer by curvature above which FORM recommends SORM.
 CURVATURE_CHANGE = 0.10
 
@@ -337,7 +352,12 @@ def curvature_estimate(outcome: FORMOutcome, window: float) -> dict[str, Any]:
             return {"change": None, "points": used,
                     "undefined": f"a principal curvature has 1 + beta kappa <= 0 at the design "
                                  f"point of component {dp.component} (beta = {dp.beta:.4g})"}
-        log_p = standard_normal.logsf(dp.beta) - 0.5 * float(np.sum(np.log(f)))
+        log_p = float(standard_normal.logsf(dp.beta) - 0.5 * float(np.sum(np.log(f))))
+        if not log_p < 0:  # (1 + beta kappa near 0: Breitung's factor blows up)
+            return {"change": None, "points": used,
+                    "undefined": f"Breitung's formula exceeds 1 at the design point of "
+                                 f"component {dp.component} (beta = {dp.beta:.4g}, smallest "
+                                 f"1 + beta kappa = {float(f.min()):.3g})"}
         betas.append(float(-special.ndtri_exp(log_p)))
         used += 1
     if not used:

@@ -129,7 +129,9 @@ def saddle_restarts(ctx: SearchContext) -> list[tuple[int, Search]]:
             # do not combine as a union of failure half-spaces (the series system); such a
             # component keeps its one point
             continue
-        if s.hessian is None and (ctx.strategy.needs_hessian or not problem.has_exact_gradient
+        # beyond FULL_HESSIAN_MAX variables Lanczos' products cost far less than the whole
+        # Hessian, whether the gradient is exact or by differences
+        if s.hessian is None and (ctx.strategy.needs_hessian
                                   or problem.n_random <= FULL_HESSIAN_MAX):
             s.hessian = hessian(problem, s.u, j, s.grad, h)
         if s.hessian is not None:

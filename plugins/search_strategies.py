@@ -136,7 +136,9 @@ def starting_points(ctx: SearchContext) -> tuple[dict[int, Start], dict[int, flo
     """
     q = ctx.problem.n_random
     comps = _distinct(ctx.g0, ctx.J0)
-    norms = np.linalg.norm(ctx.J0, axis=1)
+    scale = np.max(np.abs(ctx.J0), axis=1, keepdims=True)  # (no overflow of the squares)
+    with np.errstate(invalid="ignore"):
+        norms = scale[:, 0] * np.linalg.norm(ctx.J0 / np.where(scale > 0, scale, 1.0), axis=1)
     start: dict[int, Start] = {}
     lin: dict[int, float] = {}
     flat = [j for j in comps if norms[j] == 0 or not np.isfinite(norms[j])]

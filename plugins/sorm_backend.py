@@ -25,6 +25,11 @@ from .sorm_formulas import FORMULAS, sorm_log_probabilities
 __all__ = ["SORMBackend"]
 
 
+#: Largest ratio between the SORM formulas' values at one design point before the answer is
+#: not trusted (they agree to a few per cent where a second-order expansion holds).
+FORMULA_SPREAD = 1.5
+
+
 class SORMBackend(FORMBackend):
     """FORM followed by curvature-corrected probabilities at every significant design point.
 
@@ -88,6 +93,15 @@ class SORMBackend(FORMBackend):
             for f in FORMULAS:
                 per_formula[f].append(logs[f])
             messages += [f"design point {p.label}: {why}" for why in reasons.values()]
+            defined = [v for v in logs.values() if v is not None]
+            if len(defined) > 1 and max(defined) - min(defined) > np.log(FORMULA_SPREAD):
+                status = "not_converged"
+                messages.append(
+                    f"design point {p.label}: the second-order formulas disagree by more than "
+                    f"a factor {FORMULA_SPREAD:g} ("
+                    + ", ".join(f"{f} {np.exp(v):.3g}" for f, v in logs.items() if v is not None)
+                    + "): the surface is too curved there for a second-order answer; use a "
+                    "sampling back-end ('is' or 'mcs')")
             chosen = logs[self.formula]
             if chosen is None:
                 status = "partial"
