@@ -7,13 +7,14 @@ from typing import Any
 
 from ._problem import ReliabilityProblem
 from ._results import ReliabilityResult
+from .errors import CapabilityError
 from .registry import get_registry
 
 __all__ = ["analyze", "backends"]
 
 
 def analyze(problem: ReliabilityProblem, method: str = "sorm", *, seed: int | None = None,
-            require: Sequence[str] = (), **options: Any) -> ReliabilityResult:
+            require: str | Sequence[str] = (), **options: Any) -> ReliabilityResult:
     """Analyse a reliability problem with the registered back-end ``method``.
 
     Parameters
@@ -24,9 +25,10 @@ def analyze(problem: ReliabilityProblem, method: str = "sorm", *, seed: int | No
         ``"sorm"``.
     seed : int, optional
         Seed for back-ends that sample.
-    require : sequence of str
-        Capabilities the answer must have (``"design_point"``, ``"importance_factors"``,
-        ``"rare_events"``, ``"cdf"``, ``"correlated_inputs"``, ``"series_systems"``).
+    require : str or sequence of str
+        Capability, or capabilities, the answer must have (``"design_point"``,
+        ``"importance_factors"``, ``"rare_events"``, ``"cdf"``, ``"correlated_inputs"``,
+        ``"series_systems"``).
     **options
         Options of the back-end; an unknown option raises ``TypeError``.
 
@@ -42,9 +44,27 @@ def analyze(problem: ReliabilityProblem, method: str = "sorm", *, seed: int | No
         If the back-end lacks a required capability.
     """
     backend = get_registry().create(method, **options)
-    for capability in require:
+    for capability in _capabilities(require):
         backend.require(capability)
     return backend.analyze(problem, seed=seed)
+
+
+def _capabilities(require: Any) -> tuple[str, ...]:
+    """``require`` as a tuple of names: one name, a sequence of them, or None for none."""
+    if require is None:
+        return ()
+    if isinstance(require, str):
+        return (require,)
+    try:
+        wanted = tuple(require)
+    except TypeError:
+        raise CapabilityError(f"require must be a capability name or a sequence of them, e.g. "
+                              f"require=('design_point',), got {require!r}") from None
+    bad = [c for c in wanted if not isinstance(c, str)]
+    if bad:
+        raise CapabilityError(f"require lists {bad!r}, which are not capability names; give "
+                              "names such as 'design_point'")
+    return wanted
 
 
 def backends() -> list[str]:

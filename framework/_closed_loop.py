@@ -67,6 +67,23 @@ class ClosedLoopBatch:
         return np.stack(rows, axis=1)
 
 
+def _check_parts(structure: object, controller: object, delay: object) -> None:
+    """A :class:`ModelError` for a part of the wrong type, naming it and what to give."""
+    if not isinstance(structure, Structure):
+        raise ModelError(f"structure must be a Structure (e.g. ShearBuilding(1)), got "
+                         f"{structure!r} ({type(structure).__name__})")
+    if not isinstance(controller, Controller):
+        raise ModelError(f"controller must be a Controller (e.g. StaticGain(K, ('x', 'v')) or "
+                         f"LTIController(system, sensors)), got {controller!r} "
+                         f"({type(controller).__name__})")
+    if delay is not None and not isinstance(delay, Delay):
+        hint = ("the delay's value belongs in the ParameterSpace: give Delay('tau') and "
+                "'tau': deterministic(value) or a distribution" if isinstance(delay, int | float)
+                else "give Delay('tau') (its parameter named in the ParameterSpace)")
+        raise ModelError(f"delay must be a Delay or None, got {delay!r} "
+                         f"({type(delay).__name__}); {hint}")
+
+
 class ClosedLoop:
     """A structure under feedback control through a (random) loop delay.
 
@@ -81,6 +98,7 @@ class ClosedLoop:
 
     def __init__(self, structure: Structure, controller: Controller,
                  delay: Delay | None = None) -> None:
+        _check_parts(structure, controller, delay)
         structure.check_outputs(controller.sensors)
         real = controller.realization()
         if real.D.shape[0] != structure.n_inputs:

@@ -28,6 +28,18 @@ class ControllerRealization(NamedTuple):
     D: np.ndarray  # (r, ny)
 
 
+def _real_matrix(name: str, value: Any, what: str) -> np.ndarray:
+    """``value`` as a float array, or a :class:`ModelError` naming ``name``, the value and what
+    to give (``what``) when it is not numbers (text, complex values, ragged rows, None)."""
+    try:
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "iuf":
+            raise TypeError(arr.dtype)
+        return np.asarray(arr, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"{name} must be {what}; got {value!r}") from None
+
+
 def _check_sign(feedback: str) -> float:
     if feedback not in ("negative", "positive"):
         raise ModelError(f"feedback must be 'negative' or 'positive', got {feedback!r}")
@@ -75,13 +87,17 @@ class StaticGain(Controller):
 
     def __init__(self, gain: Any, sensors: Sequence[str], *, feedback: str = "negative") -> None:
         self.sensors = _check_sensors(sensors)
-        K = np.atleast_2d(np.asarray(gain, dtype=float))
+        K = _real_matrix("gain", gain, "finite numbers, one column per sensor, e.g. "
+                         "[[31.6, 5.2]] for sensors ('x', 'v')")
+        if K.ndim > 2:
+            raise ModelError(f"gain has shape {K.shape}; give an (r, ny) or (ny,) array")
+        K = np.atleast_2d(K)
         if K.shape[1] != len(self.sensors):
             raise ModelError(
                 f"gain has {K.shape[1]} columns but {len(self.sensors)} sensors {self.sensors}"
             )
         if not np.all(np.isfinite(K)):
-            raise ModelError("gain has non-finite entries")
+            raise ModelError(f"gain {K.tolist()} has non-finite entries; give finite numbers")
         self.gain = K
         self.feedback = feedback
         self._sign = _check_sign(feedback)
@@ -152,9 +168,10 @@ class LTIController(Controller):
             )
         self.feedback = feedback
         sign = _check_sign(feedback)
-        self._real = ControllerRealization(np.asarray(ss.A, float), np.asarray(ss.B, float),
-                                           sign * np.asarray(ss.C, float),
-                                           sign * np.asarray(ss.D, float))
+        A, B, C, D = (_real_matrix(f"the controller's {m} matrix", getattr(ss, m),
+                                   "real numbers (a system with complex coefficients is not a "
+                                   "physical controller)") for m in "ABCD")
+        self._real = ControllerRealization(A, B, sign * C, sign * D)
 
     @classmethod
     def from_polynomials(
@@ -162,8 +179,10 @@ class LTIController(Controller):
         sensors: Sequence[str], *, feedback: str = "negative",
     ) -> LTIController:
         """Single-output controller ``u = -sum_i n_i(s)/d(s) y_i`` from polynomial coefficients."""
-        nums = [[list(map(float, n)) for n in numerators]]
-        dens = [[list(map(float, denominator)) for _ in numerators]]
+        what = "a sequence of real coefficients, highest power first, e.g. [1.0, 2.0, 3.0]"
+        nums = [[_real_matrix("numerator", n, what).ravel().tolist() for n in numerators]]
+        den = _real_matrix("denominator", denominator, what).ravel().tolist()
+        dens = [[den for _ in numerators]]
         return cls(control.tf(nums, dens), sensors, feedback=feedback)
 
     def __repr__(self) -> str:

@@ -8,6 +8,8 @@ batch of random delays costs two divisions and no python-control object per samp
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import NamedTuple
 
 import control
@@ -39,7 +41,13 @@ class Delay:
     """
 
     def __init__(self, parameter: str = "tau", *, order: int = 3) -> None:
-        if isinstance(order, bool) or int(order) != order or order < 1:
+        if not isinstance(parameter, str) or not parameter.isidentifier():
+            raise ModelError(f"the delay's parameter must be the name of a parameter (a Python "
+                             f"identifier such as 'tau'), got {parameter!r}; the delay's value "
+                             "belongs in the ParameterSpace")
+        whole = (isinstance(order, numbers.Real) and not isinstance(order, bool)
+                 and math.isfinite(order) and int(order) == order)
+        if not whole or order < 1:
             raise ModelError(
                 f"Pade order must be an integer >= 1, got {order!r}; the paper uses order=3"
             )
@@ -87,6 +95,6 @@ class Delay:
         tau : float
             The delay in seconds (> 0).
         """
-        if not tau > 0:
-            raise ModelError(f"delay {self.parameter!r} must be > 0 s, got {tau!r}")
+        if not isinstance(tau, numbers.Real) or not tau > 0 or not math.isfinite(tau):
+            raise ModelError(f"delay {self.parameter!r} must be a finite number > 0 s, got {tau!r}")
         return control.ss(self._A1 / tau, self._B1 / tau, self._C1, self._D1)

@@ -9,6 +9,8 @@ finite ``x``.
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,7 +22,25 @@ from .errors import ModelError
 __all__ = ["deterministic", "lognormal", "marginal", "normal", "truncated_normal", "uniform"]
 
 
+def _real(name: str, what: str, value: Any, *, finite: bool = False) -> float:
+    """``value`` as a float if it is a real number (a NumPy scalar or 0-d array included); a
+    :class:`ModelError` naming the parameter ``name``, the argument ``what`` and the value
+    otherwise (text, complex, None, a bool; with ``finite``, NaN and infinities too)."""
+    where = "" if name == "deterministic" else f" of {name!r}"
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+    if not ok and isinstance(value, np.ndarray) and value.ndim == 0:
+        ok = value.dtype.kind in "iuf"
+    if not ok:
+        raise ModelError(f"{what}{where} is {value!r} ({type(value).__name__}); it must be "
+                         "a real number (write 1.0, not '1' or 1j)")
+    out = float(value)
+    if finite and not math.isfinite(out):
+        raise ModelError(f"{what}{where} is {value!r}; it must be a finite number")
+    return out
+
+
 def _check_spread(name: str, std: float) -> None:
+    std = _real(name, "standard deviation", std)
     if not np.isfinite(std) or std < 0:
         raise ModelError(
             f"standard deviation of {name!r} is {std!r}; it must be a finite number >= 0 "
@@ -40,9 +60,10 @@ def normal(mean: float, std: float, *, name: str = "normal") -> Any:
     name : str
         Label of the parameter, for error messages.
     """
+    mean = _real(name, "mean", mean)  # a NaN or infinite mean: the Parameter names it
     _check_spread(name, std)
     if std == 0:
-        return deterministic(mean)
+        return deterministic(mean, name=name)
     return stats.norm(loc=mean, scale=std)
 
 
@@ -58,11 +79,12 @@ def lognormal(mean: float, std: float, *, name: str = "lognormal") -> Any:
     name : str
         Label of the parameter, for error messages.
     """
+    mean = _real(name, "mean", mean)
     _check_spread(name, std)
-    if mean <= 0:
+    if not mean > 0:
         raise ModelError(f"mean of lognormal {name!r} is {mean!r}; it must be > 0")
     if std == 0:
-        return deterministic(mean)
+        return deterministic(mean, name=name)
     s2 = np.log1p((std / mean) ** 2)
     return stats.lognorm(s=np.sqrt(s2), scale=mean / np.sqrt(1.0 + (std / mean) ** 2))
 
@@ -77,11 +99,12 @@ def uniform(low: float, high: float, *, name: str = "uniform") -> Any:
     name : str
         Label of the parameter, for error messages.
     """
-    if not (np.isfinite(low) and np.isfinite(high)) or high < low:
+    lo, hi = _real(name, "low", low), _real(name, "high", high)
+    if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
         raise ModelError(f"uniform {name!r} needs finite low <= high, got [{low!r}, {high!r}]")
-    if high == low:
-        return deterministic(low)
-    return stats.uniform(loc=low, scale=high - low)
+    if hi == lo:
+        return deterministic(lo, name=name)
+    return stats.uniform(loc=lo, scale=hi - lo)
 
 
 def truncated_normal(
@@ -98,12 +121,14 @@ def truncated_normal(
     name : str
         Label of the parameter, for error messages.
     """
+    mean = _real(name, "mean", mean, finite=True)
+    lo, hi = _real(name, "low", low), _real(name, "high", high)
     _check_spread(name, std)
     if std == 0:
-        return deterministic(mean)
-    if not low < high:
+        return deterministic(mean, name=name)
+    if not lo < hi:
         raise ModelError(f"truncated normal {name!r} needs low < high, got [{low!r}, {high!r}]")
-    return stats.truncnorm((low - mean) / std, (high - mean) / std, loc=mean, scale=std)
+    return stats.truncnorm((lo - mean) / std, (hi - mean) / std, loc=mean, scale=std)
 
 
 @dataclass(frozen=True)
@@ -117,16 +142,20 @@ class _Deterministic:
         return 0.0
 
 
-def deterministic(value: float) -> _Deterministic:
+def deterministic(value: float, *, name: str = "deterministic") -> _Deterministic:
     """A parameter fixed at ``value`` (it has no standard normal coordinate).
 
     Parameters
     ----------
     value : float
         The value (finite).
+    name : str
+        Label of the parameter, for error messages.
     """
+    value = _real(name, "the deterministic value", value)
     if not np.isfinite(value):
-        raise ModelError(f"deterministic value must be finite, got {value!r}")
+        where = "" if name == "deterministic" else f" of {name!r}"
+        raise ModelError(f"deterministic value{where} must be finite, got {value!r}")
     return _Deterministic(float(value))
 
 
@@ -157,20 +186,28 @@ def marginal(kind: str, *args: float, name: str | None = None) -> Any:
     name : str, optional
         Label of the parameter, for error messages.
     """
+    known = ", ".join(sorted(_FACTORIES))
+    if not isinstance(kind, str):
+        raise ModelError(f"the kind of distribution must be a name such as 'normal', got "
+                         f"{kind!r} ({type(kind).__name__}); use one of {known} or the name of "
+                         "a scipy.stats continuous distribution")
     label = name or kind
     key = kind.lower()
-    if key in _FACTORIES:
-        if key == "deterministic":
-            return deterministic(*args)
-        return _FACTORIES[key](*args, name=label)
-    dist = getattr(stats, key, None)
-    if not isinstance(dist, stats.rv_continuous):
-        known = ", ".join(sorted(_FACTORIES))
+    factory = _FACTORIES.get(key)
+    dist = getattr(stats, key, None) if factory is None else None
+    if factory is None and not isinstance(dist, stats.rv_continuous):
         raise ModelError(
             f"unknown distribution {kind!r} for parameter {label!r}; use one of {known} "
             "or the name of a scipy.stats continuous distribution"
         )
-    return dist(*args)
+    if factory is None:  # scipy's shapes, loc and scale: finite real numbers
+        args = tuple(_real(label, f"argument {i + 1} of {kind}", a, finite=True)
+                     for i, a in enumerate(args))
+    try:
+        return factory(*args, name=label) if factory is not None else dist(*args)
+    except TypeError as exc:  # a wrong number of arguments
+        raise ModelError(f"marginal({kind!r}, ...) of parameter {label!r} got the arguments "
+                         f"{args!r}: {exc}") from None
 
 
 def _truncnorm_parts(dist: Any) -> tuple[float, float, float, float]:

@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import numbers
 import os
 import signal
 import sys
+import time
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -24,6 +26,8 @@ __all__ = ["WorkerError", "run_isolated"]
 
 #: Seconds a worker that has sent its answer gets to exit before it is killed.
 EXIT_GRACE_S = 2.0
+#: Longest single wait on the worker's pipe, seconds (a longer deadline is waited in parts).
+MAX_WAIT_S = 3600.0
 
 
 class WorkerError(AnalysisError):
@@ -114,9 +118,22 @@ def _stop(proc: Any) -> None:
     proc.join()
 
 
+def _wait(recv: Connection, timeout_s: float) -> bool:
+    """Whether the worker's message (or its end) arrived within ``timeout_s`` seconds, in waits
+    of at most :data:`MAX_WAIT_S` each: ``Connection.poll`` overflows on an infinite or huge
+    timeout, and an infinite one means no deadline."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            return recv.poll(0)
+        if recv.poll(min(left, MAX_WAIT_S)):
+            return True
+
+
 def _receive(recv: Connection, proc: Any, name: str, timeout_s: float) -> dict[str, Any]:
     """Wait for the worker's message until the deadline; a hang or a death is a WorkerError."""
-    if not recv.poll(timeout_s):
+    if not _wait(recv, timeout_s):
         _stop(proc)
         raise WorkerError(
             f"back-end {name!r} timed out after {timeout_s:g} s; its worker was killed (give "
@@ -145,7 +162,7 @@ def run_isolated(backend: Any, problem: Any, *, seed: int | None, timeout_s: flo
     seed : int or None
         The seed of the analysis.
     timeout_s : float
-        The deadline in seconds (wall time of the worker).
+        The deadline in seconds (wall time of the worker); ``math.inf`` for none.
     name : str, optional
         The back-end's name in messages (``backend.name`` by default).
 
@@ -155,9 +172,10 @@ def run_isolated(backend: Any, problem: Any, *, seed: int | None, timeout_s: flo
         If the worker timed out, died, raised or sent something that is not a result.
     """
     name = name or str(getattr(backend, "name", type(backend).__name__))
-    if timeout_s is None or not timeout_s > 0:
+    if (isinstance(timeout_s, bool) or not isinstance(timeout_s, numbers.Real)
+            or not timeout_s > 0):
         raise AnalysisError(f"timeout for back-end {name!r} must be a positive number of "
-                            f"seconds, got {timeout_s!r}")
+                            f"seconds (math.inf for no deadline), got {timeout_s!r}")
     if "fork" not in multiprocessing.get_all_start_methods():
         raise AnalysisError(f"running back-end {name!r} in a worker process needs the 'fork' "
                             "start method (Linux, macOS); run it in-process (no timeout)")

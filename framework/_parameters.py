@@ -52,7 +52,13 @@ class Parameter:
                 f"distribution of parameter {self.name!r} is {d!r}; give a frozen scipy.stats "
                 "continuous distribution (e.g. scipy.stats.norm(10, 1)) or deterministic(value)"
             )
-        m, s = float(d.mean()), float(d.std())
+        try:
+            m, s = float(d.mean()), float(d.std())
+        except (TypeError, ValueError) as exc:  # arguments that are not numbers
+            raise ModelError(
+                f"distribution of parameter {self.name!r} has no numeric mean and std "
+                f"({type(exc).__name__}: {exc}); give its arguments as real numbers, e.g. "
+                "scipy.stats.norm(10.0, 1.0)") from None
         if not (np.isfinite(m) and np.isfinite(s) and s > 0):
             raise ModelError(
                 f"distribution of parameter {self.name!r} has mean {m!r} and std {s!r}; both must "
@@ -73,6 +79,40 @@ class Parameter:
     def std(self) -> float:
         """Standard deviation of the marginal (0 for a deterministic parameter)."""
         return float(self.distribution.std())
+
+
+def _correlation_matrix(correlation: Any, names: Sequence[str]) -> np.ndarray:
+    """``correlation`` as a float matrix over the random parameters ``names``: square numbers
+    of the right size, finite, symmetric, a unit diagonal, |r| <= 1 (a :class:`ModelError`
+    naming what is wrong otherwise; positive definiteness is checked by the caller)."""
+    n = len(names)
+    fix = (f"give a ({n}, {n}) matrix of numbers, one row and column per random parameter "
+           f"{tuple(names)} in order, e.g. numpy.eye({n}) for independent ones")
+    try:
+        arr = np.asarray(correlation)
+        if arr.dtype.kind not in "iuf":
+            raise TypeError(arr.dtype)
+        R = np.array(arr, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"correlation is {correlation!r} ({type(correlation).__name__}), not a "
+                         f"matrix of real numbers; {fix}") from None
+    if R.shape != (n, n):
+        raise ModelError(f"correlation has shape {R.shape}; it must be ({n}, {n}), one row per "
+                         f"random parameter {tuple(names)}")
+    problems = []
+    if not np.all(np.isfinite(R)):
+        problems.append("it has non-finite entries")
+    elif not np.allclose(R, R.T):
+        problems.append("it is not symmetric")
+    if np.all(np.isfinite(R)) and not np.allclose(np.diag(R), 1.0):
+        problems.append(f"its diagonal is {np.diag(R).tolist()}, not 1")
+    if np.any(abs(R) > 1):
+        problems.append(f"it has entries of magnitude {float(abs(R).max()):g} > 1")
+    if problems:
+        shown = R.tolist() if n <= 6 else f"({n}, {n}) matrix"
+        raise ModelError("correlation must be symmetric with a unit diagonal and |r| <= 1, but "
+                         f"{'; '.join(problems)}: {shown}")
+    return R
 
 
 @dataclass(frozen=True)
@@ -121,18 +161,15 @@ class ParameterSpace:
             raise ModelError("every parameter is deterministic: nothing is random to analyse")
         chol = None
         if correlation is not None:
-            R = np.array(correlation, dtype=float)
-            if R.shape != (n_r, n_r):
-                raise ModelError(
-                    f"correlation has shape {R.shape}; it must be ({n_r}, {n_r}), one row per "
-                    f"random parameter {self.random_names}"
-                )
-            if not np.allclose(R, R.T) or not np.allclose(np.diag(R), 1.0) or np.any(abs(R) > 1):
-                raise ModelError("correlation must be symmetric with a unit diagonal and |r| <= 1")
+            R = _correlation_matrix(correlation, self.random_names)
             try:
                 chol = np.linalg.cholesky(R)
             except np.linalg.LinAlgError:
-                raise ModelError("correlation matrix is not positive definite") from None
+                low = float(np.linalg.eigvalsh(R).min())
+                raise ModelError(
+                    f"correlation matrix is not positive definite (smallest eigenvalue {low:.3g}); "
+                    "some of its correlations contradict each other: weaken the largest ones, "
+                    "or build it as a product C C^T normalised to a unit diagonal") from None
             R.setflags(write=False)
             object.__setattr__(self, "correlation", R)
         else:
@@ -358,12 +395,17 @@ class ParameterSpace:
         The Gaussian-copula correlation that reproduces each pairwise Pearson correlation is found
         by solving Nataf's integral equation with a 2-D Gauss-Hermite rule (written here because
         SciPy has no Nataf transform).
+
+        Parameters
+        ----------
+        parameters : sequence of Parameter, or mapping name -> distribution
+            The parameters, in order.
+        correlation : (n_random, n_random) array_like
+            Pearson correlation of the physical random variables, in order.
         """
         base = cls(parameters)
-        R = np.array(correlation, dtype=float)
+        R = _correlation_matrix(correlation, base.random_names)
         n = base.n_random
-        if R.shape != (n, n):
-            raise ModelError(f"correlation must be ({n}, {n}) over {base.random_names}")
         nodes, weights = np.polynomial.hermite_e.hermegauss(48)
         weights = weights / weights.sum()
         Z1, Z2 = np.meshgrid(nodes, nodes, indexing="ij")

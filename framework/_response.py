@@ -20,13 +20,55 @@ from .errors import ModelError
 __all__ = ["check_spectral_density", "rms", "stationary_covariance"]
 
 
+_SPECTRAL_DENSITY = ("give a real number >= 0 (two-sided, 1 in the paper) or a symmetric "
+                     "positive semi-definite matrix of real numbers")
+
+
+def spectral_density_values(S: Any) -> np.ndarray:
+    """S as a real array (0-d or (l, l)), finite and positive semi-definite; a
+    :class:`ModelError` naming ``spectral_density`` and its value otherwise (text, complex,
+    NaN, a negative or asymmetric matrix).
+
+    Parameters
+    ----------
+    S : float or (l, l) array_like
+        The two-sided spectral density of the excitation.
+    """
+    try:
+        arr = np.asarray(S)
+        if arr.dtype.kind not in "iuf":
+            raise TypeError(arr.dtype)
+        arr = np.asarray(arr, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"spectral_density must be numbers, got {S!r}; "
+                         f"{_SPECTRAL_DENSITY}") from None
+    if arr.ndim > 2 or (arr.ndim == 2 and arr.shape[0] != arr.shape[1]) or arr.ndim == 1:
+        raise ModelError(f"spectral_density has shape {arr.shape}; {_SPECTRAL_DENSITY}")
+    if not np.all(np.isfinite(arr)):
+        raise ModelError(f"spectral_density {S!r} is not finite; {_SPECTRAL_DENSITY}")
+    if arr.ndim == 2 and not np.allclose(arr, arr.T):
+        raise ModelError(f"spectral_density {S!r} is not symmetric; {_SPECTRAL_DENSITY}")
+    if np.linalg.eigvalsh(0.5 * (np.atleast_2d(arr) + np.atleast_2d(arr).T)).min() < 0:
+        raise ModelError(f"spectral_density {S!r} is not positive semi-definite; "
+                         f"{_SPECTRAL_DENSITY}")
+    return arr
+
+
 def check_spectral_density(S: Any, n_disturbances: int) -> np.ndarray:
-    """Validate S as a scalar or an (l, l) symmetric positive semi-definite matrix."""
+    """Validate S as a scalar or an (l, l) symmetric positive semi-definite matrix.
+
+    Parameters
+    ----------
+    S : float or (l, l) array_like
+        The two-sided spectral density of the excitation.
+    n_disturbances : int
+        The number l of disturbance inputs.
+    """
     if isinstance(S, (int, float)) and not isinstance(S, bool):  # the common case, cheaply
         if not (np.isfinite(S) and S >= 0):
             raise ModelError(f"spectral_density {S!r} must be finite and positive semi-definite")
         return float(S) * np.eye(n_disturbances)
-    arr = np.atleast_2d(np.asarray(S, dtype=float))
+    arr = np.atleast_2d(spectral_density_values(S))
     if arr.shape == (1, 1) and n_disturbances > 1:
         arr = arr[0, 0] * np.eye(n_disturbances)
     if arr.shape != (n_disturbances, n_disturbances):
@@ -34,8 +76,6 @@ def check_spectral_density(S: Any, n_disturbances: int) -> np.ndarray:
             f"spectral_density has shape {np.shape(S)}; give a scalar or a "
             f"({n_disturbances}, {n_disturbances}) matrix"
         )
-    if not np.all(np.isfinite(arr)) or np.linalg.eigvalsh(0.5 * (arr + arr.T)).min() < 0:
-        raise ModelError(f"spectral_density {S!r} must be finite and positive semi-definite")
     return arr
 
 

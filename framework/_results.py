@@ -203,8 +203,11 @@ class ReliabilityResult:
     cdf: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.status not in STATUSES:
-            raise ValueError(f"status {self.status!r} is not one of {STATUSES}")
+        if not isinstance(self.status, str) or self.status not in STATUSES:
+            raise ResultError(f"result of {self.backend or 'a back-end'!r}: status "
+                              f"{self.status!r} is not one of {STATUSES}; report "
+                              "'not_converged' with a message for an answer that is not "
+                              "trustworthy, 'failed' (with NaN) for none")
         object.__setattr__(self, "failure_probability", float(self.failure_probability))
         object.__setattr__(self, "beta", float(self.beta))
         for name in ("options", "importance", "approximations", "diagnostics"):
@@ -246,8 +249,33 @@ class ReliabilityResult:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> ReliabilityResult:
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        d : mapping
+            A record as :meth:`to_dict` writes it.
+
+        Raises
+        ------
+        ResultError
+            If ``d`` is not a mapping or is not a consistent answer.
+        TypeError
+            If fields are missing or unknown.
+        """
+        if not isinstance(d, Mapping):
+            raise ResultError(f"a result record must be a mapping (a JSON object) of its "
+                              f"fields, got a {type(d).__name__}: {_short(d)}")
         kw = dict(d)
+        points = kw.get("design_points", ())
+        if not isinstance(points, list | tuple) or not all(isinstance(p, Mapping)
+                                                           for p in points):
+            raise ResultError(f"design_points of a result record must be a list of objects, "
+                              f"got {_short(points)}")
+        ci = kw.get("ci")
+        if ci is not None and (not isinstance(ci, list | tuple) or len(ci) != 2):
+            raise ResultError(f"ci of a result record must be null or a pair [low, high], "
+                              f"got {_short(ci)}")
         kw["design_points"] = tuple(DesignPoint.from_dict(p) for p in kw.get("design_points", ()))
         for k in ("failure_probability", "beta", "log_probability"):
             if k in kw:
@@ -262,8 +290,24 @@ class ReliabilityResult:
 
     @classmethod
     def from_json(cls, text: str) -> ReliabilityResult:
-        """Inverse of :meth:`to_json`."""
-        return cls.from_dict(json.loads(text))
+        """Inverse of :meth:`to_json`.
+
+        Parameters
+        ----------
+        text : str
+            A JSON object as :meth:`to_json` writes it.
+
+        Raises
+        ------
+        ResultError
+            If ``text`` is not JSON, not an object, or not a consistent answer.
+        """
+        try:
+            data = json.loads(text)
+        except (TypeError, ValueError) as exc:  # JSONDecodeError is a ValueError
+            raise ResultError(f"a result record must be JSON text of an object, got "
+                              f"{_short(text)}: {type(exc).__name__}: {exc}") from None
+        return cls.from_dict(data)
 
     def to_dataframe(self) -> Any:
         """Design points as a pandas DataFrame (pandas is imported only here)."""
@@ -278,8 +322,16 @@ class ReliabilityResult:
         return pd.DataFrame(rows)
 
 
+def _short(v: Any, limit: int = 80) -> str:
+    """``repr(v)`` cut to ``limit`` characters, on one line."""
+    text = " ".join(repr(v).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 #: Largest accepted relative difference between ``Phi(-beta)`` and ``p``.
 BETA_CONSISTENCY = 1e-6
+#: How far above 1 the upper bound of an interval may lie (rounding).
+CI_SLACK = 1e-12
 
 
 def _log_probability(r: ReliabilityResult) -> float:
@@ -334,5 +386,9 @@ def _validate(r: ReliabilityResult) -> None:
         if not (0.0 <= lo <= hi and lo - slack <= p <= hi + slack):
             raise ResultError(f"{where}: interval {r.ci} does not contain p = {p!r} or is not "
                               "an interval of probabilities")
+        if not hi <= 1.0 + CI_SLACK:
+            raise ResultError(f"{where}: interval {r.ci} reaches above 1 (upper bound {hi!r}); "
+                              "an interval of a probability lies in [0, 1]: clip it, or use "
+                              "an interval that respects the bounds (Clopper-Pearson, Wilson)")
     if r.n_evaluations < 0:
         raise ResultError(f"{where}: n_evaluations {r.n_evaluations!r} is negative")

@@ -3,6 +3,8 @@ target (the paper's Eq. (12)), from the Lyapunov equation of the closed loop."""
 
 from __future__ import annotations
 
+import math
+import numbers
 from collections.abc import Mapping
 from typing import Any
 
@@ -20,7 +22,7 @@ from ._limit_states import (
     one_point,
 )
 from ._lyapunov import solve_lyapunov_batch
-from ._response import check_spectral_density
+from ._response import check_spectral_density, spectral_density_values
 from ._response import rms as response_rms
 from ._sensitivities import (
     matrix_derivatives_x,
@@ -36,6 +38,17 @@ __all__ = ["RMSControl", "RMSResponse"]
 def _balancing(A: np.ndarray) -> np.ndarray:
     """The diagonal of the similarity that balances ``A`` (without permutation)."""
     return scipy.linalg.matrix_balance(A, permute=False, separate=True)[1][0]
+
+
+def _threshold(value: Any) -> float:
+    """The RMS target as a float, or a :class:`ModelError` naming it (text, NaN, <= 0)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ModelError(f"RMS threshold must be a finite number > 0 (the target RMS in the "
+                         f"response's units, e.g. 0.018), got {value!r} "
+                         f"({type(value).__name__})")
+    if not (math.isfinite(value) and value > 0):
+        raise ModelError(f"RMS threshold must be a finite number > 0, got {value!r}")
+    return float(value)
 
 
 class RMSResponse(LoopLimitState):
@@ -64,13 +77,14 @@ class RMSResponse(LoopLimitState):
                  spectral_density: Any = 1.0) -> None:
         super().__init__(loop)
         loop.check_outputs([output])
-        if not (np.isfinite(threshold) and threshold > 0):
-            raise ModelError(f"RMS threshold must be a finite number > 0, got {threshold!r}")
         self.output = output
-        self.threshold = float(threshold)
-        if isinstance(spectral_density, np.ndarray):
-            spectral_density = np.array(spectral_density, dtype=float)
+        self.threshold = _threshold(threshold)
+        values = spectral_density_values(spectral_density)  # checked here, its size when used
+        if isinstance(spectral_density, np.ndarray) or values.ndim:
+            spectral_density = np.array(values, dtype=float)
             spectral_density.setflags(write=False)
+        elif not isinstance(spectral_density, int | float):
+            spectral_density = float(values)
         self.spectral_density = spectral_density
         self.name = f"rms_{output}"
 

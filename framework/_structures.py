@@ -7,6 +7,8 @@ the single-degree-of-freedom structure of section 3.1, ``n_stories = 3`` the bui
 
 from __future__ import annotations
 
+import math
+import numbers
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from typing import NamedTuple
@@ -108,6 +110,16 @@ class Structure(ABC):
             )
 
 
+def _whole_number(name: str, value: object, what: str) -> int:
+    """``value`` as an int if it is a whole number (``3``, ``3.0``, ``np.int64(3)``); otherwise a
+    :class:`ModelError` naming ``name``, the value and what to give (``what``)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ModelError(f"{name} must be {what}, got {value!r} ({type(value).__name__})")
+    if not math.isfinite(value) or int(value) != value:
+        raise ModelError(f"{name} must be {what}, got {value!r}, which is not a whole number")
+    return int(value)
+
+
 class ShearBuilding(Structure):
     """Shear frame with an active tendon on one floor, excited by ground acceleration.
 
@@ -129,12 +141,15 @@ class ShearBuilding(Structure):
     """
 
     def __init__(self, n_stories: int = 1, *, actuator_floor: int = 1) -> None:
-        if int(n_stories) != n_stories or n_stories < 1:
+        self.n_stories = _whole_number("n_stories", n_stories, "a positive integer (1 for the "
+                                       "single-story structure, 3 for the paper's building)")
+        if self.n_stories < 1:
             raise ModelError(f"n_stories must be a positive integer, got {n_stories!r}")
-        if not 1 <= actuator_floor <= n_stories:
-            raise ModelError(f"actuator_floor must be in 1..{n_stories}, got {actuator_floor!r}")
-        self.n_stories = int(n_stories)
-        self.actuator_floor = int(actuator_floor)
+        floors = f"1..{self.n_stories}"
+        self.actuator_floor = _whole_number(
+            "actuator_floor", actuator_floor, f"the number of a floor in {floors} (1 in the paper)")
+        if not 1 <= self.actuator_floor <= self.n_stories:
+            raise ModelError(f"actuator_floor must be in {floors}, got {actuator_floor!r}")
         n = self.n_stories
         sfx = [""] if n == 1 else [str(i + 1) for i in range(n)]
         self.mass_names = tuple(f"m{s}" for s in sfx)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from collections.abc import Sequence
@@ -164,6 +165,18 @@ def _write_rows(rows: Sequence[Any], args: argparse.Namespace) -> None:
         print(f"wrote {', '.join(str(f) for f in files)}")
 
 
+def _check_numbers(args: argparse.Namespace) -> None:
+    """Refuse, before anything is computed, a deadline that is not a finite positive number of
+    seconds and a seed that is not a non-negative integer."""
+    if not (args.timeout > 0 and math.isfinite(args.timeout)):
+        raise UsageError(f"--timeout must be a positive number of seconds, got "
+                         f"{args.timeout:g}; give a finite deadline for each back-end, e.g. "
+                         f"--timeout 3600 (default {DEFAULT_TIMEOUT_S:g})")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be a non-negative integer, got {args.seed}; e.g. "
+                         "--seed 0 (the default)")
+
+
 def _compare(args: argparse.Namespace) -> int:
     from .compare import ComparisonInterrupted, compare
     from .examples import spencer1994 as sp
@@ -173,8 +186,7 @@ def _compare(args: argparse.Namespace) -> int:
     for path, option in ((args.json, "--json"), (args.markdown, "--markdown")):
         if path:
             check_output_path(path, option)
-    if not args.timeout > 0:
-        raise UsageError(f"--timeout must be a positive number of seconds, got {args.timeout:g}")
+    _check_numbers(args)
     controllers = sp.SDOF_CONTROLLERS if args.controller == "all" else (args.controller,)
     states = sp.SDOF_LIMIT_STATES if args.limit_state == "all" else (args.limit_state,)
     names = ([n.strip() for n in args.backends.split(",") if n.strip()] if args.backends

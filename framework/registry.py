@@ -221,6 +221,11 @@ def _call_register(pm: pluggy.PluginManager, plugin: Any, registry: BackendRegis
         registry._current_plugin = ("runtime", "")
 
 
+def _one_line(exc: BaseException, limit: int = 300) -> str:
+    text = " ".join(str(exc).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def get_registry() -> BackendRegistry:
     """The process-wide registry, built from the entry points on first use."""
     global _REGISTRY, _MANAGER
@@ -239,12 +244,37 @@ def register_plugin(plugin: Any, name: str | None = None) -> None:
         A module or object implementing the hooks.
     name : str, optional
         Its name in the plugin manager.
+
+    Raises
+    ------
+    ModelError
+        If the plugin cannot be registered or its hook raises (the original error is chained);
+        the back-ends it added before raising are removed and the plugin is unregistered.
     """
     registry = get_registry()
     assert _MANAGER is not None
-    _MANAGER.register(plugin, name=name)
     label = name or getattr(plugin, "__name__", type(plugin).__name__)
-    _call_register(_MANAGER, plugin, registry, label, "")
+    if _MANAGER.is_registered(plugin):
+        raise ModelError(f"plugin {label!r} is already registered (as "
+                         f"{_MANAGER.get_name(plugin)!r}); register each plugin object once")
+    if name is not None and _MANAGER.has_plugin(name):
+        raise ModelError(f"a plugin named {name!r} is already registered; give another name")
+    try:
+        _MANAGER.register(plugin, name=name)
+    except Exception as exc:  # invalid hook implementations, say
+        raise ModelError(f"plugin {label!r} cannot be registered: {type(exc).__name__}: "
+                         f"{_one_line(exc)}") from exc
+    before = set(registry._items)
+    try:
+        _call_register(_MANAGER, plugin, registry, label, "")
+    except (Exception, SystemExit) as exc:  # undo what it added, as for entry points
+        for added in set(registry._items) - before:
+            del registry._items[added]
+        if _MANAGER.is_registered(plugin):
+            _MANAGER.unregister(plugin)
+        raise ModelError(f"plugin {label!r}: its robustrel_register_backends hook raised "
+                         f"{type(exc).__name__}: {_one_line(exc)}; nothing it registered was "
+                         "kept (fix the plugin and register it again)") from exc
 
 
 def reset() -> None:
