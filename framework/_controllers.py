@@ -47,7 +47,13 @@ def _check_sign(feedback: str) -> float:
 
 
 def _check_sensors(sensors: Sequence[str]) -> tuple[str, ...]:
-    sensors = tuple(sensors)
+    if isinstance(sensors, str):  # one name, not its letters
+        sensors = (sensors,)
+    try:
+        sensors = tuple(sensors)
+    except TypeError:
+        raise ModelError(f"sensors must be a non-empty sequence of response names, e.g. "
+                         f"('x', 'v'), got {sensors!r}") from None
     if not sensors or not all(isinstance(s, str) for s in sensors):
         raise ModelError(f"sensors must be a non-empty sequence of response names, got {sensors!r}")
     return sensors

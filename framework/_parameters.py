@@ -9,7 +9,7 @@ functions so that ``u = 10`` maps to a finite ``x``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -145,8 +145,18 @@ class ParameterSpace:
     ) -> None:
         if isinstance(parameters, Mapping):
             items = tuple(Parameter(n, d) for n, d in parameters.items())
+        elif isinstance(parameters, str) or not isinstance(parameters, Iterable):
+            raise ModelError(f"parameters must be a mapping name -> distribution or a sequence "
+                             f"of Parameter, got {parameters!r} ({type(parameters).__name__}); "
+                             "e.g. ParameterSpace({'m': normal(16.69, 1.669)})")
         else:
             items = tuple(parameters)
+            bad = [p for p in items if not isinstance(p, Parameter)]
+            if bad:
+                raise ModelError(f"parameters given as a sequence must be Parameter objects, "
+                                 f"got {bad[0]!r} ({type(bad[0]).__name__}); write "
+                                 "Parameter(name, distribution) or give a mapping name -> "
+                                 "distribution")
         if not items:
             raise ModelError("a ParameterSpace needs at least one parameter")
         names = [p.name for p in items]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from types import MappingProxyType
@@ -208,6 +209,7 @@ class ReliabilityResult:
                               f"{self.status!r} is not one of {STATUSES}; report "
                               "'not_converged' with a message for an answer that is not "
                               "trustworthy, 'failed' (with NaN) for none")
+        _check_fields(self)
         object.__setattr__(self, "failure_probability", float(self.failure_probability))
         object.__setattr__(self, "beta", float(self.beta))
         for name in ("options", "importance", "approximations", "diagnostics"):
@@ -215,7 +217,8 @@ class ReliabilityResult:
         cdf = {k: _frozen_array(v) for k, v in dict(self.cdf or {}).items()}
         object.__setattr__(self, "cdf", MappingProxyType(cdf))
         object.__setattr__(self, "design_points", tuple(self.design_points))
-        object.__setattr__(self, "messages", tuple(self.messages))
+        messages = (self.messages,) if isinstance(self.messages, str) else self.messages
+        object.__setattr__(self, "messages", tuple(str(m) for m in messages))
         if self.ci is not None:
             object.__setattr__(self, "ci", (float(self.ci[0]), float(self.ci[1])))
         object.__setattr__(self, "log_probability", _log_probability(self))
@@ -320,6 +323,40 @@ class ReliabilityResult:
             row.update({f"importance_{k}": v for k, v in dp.importance.items()})
             rows.append(row)
         return pd.DataFrame(rows)
+
+
+def _is_real(v: Any) -> bool:
+    """A real number (a NumPy scalar or 0-d array included), not a bool."""
+    if isinstance(v, np.ndarray):
+        return v.ndim == 0 and v.dtype.kind in "iuf"
+    return isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
+
+
+def _check_fields(r: ReliabilityResult) -> None:
+    """A :class:`ResultError` naming a number field that holds something else (text, None,
+    a complex value), before anything converts it."""
+    where = f"result of {r.backend or 'a back-end'!r}"
+    for name in ("failure_probability", "beta", "elapsed_s"):
+        v = getattr(r, name)
+        if not _is_real(v):
+            hint = " (NaN, with status 'failed', for no answer)" if name != "elapsed_s" else ""
+            raise ResultError(f"{where}: {name} is {_short(v)} ({type(v).__name__}); it must be "
+                              f"a real number{hint}")
+    if r.log_probability is not None and not _is_real(r.log_probability):
+        raise ResultError(f"{where}: log_probability is {_short(r.log_probability)}; it must "
+                          "be a real number or None")
+    ci = r.ci
+    if ci is not None and (isinstance(ci, str) or not hasattr(ci, "__len__") or len(ci) != 2
+                           or not all(_is_real(v) for v in ci)):
+        raise ResultError(f"{where}: ci is {_short(ci)}; it must be None or a pair (low, high) "
+                          "of probabilities")
+    n = r.n_evaluations
+    if not (isinstance(n, numbers.Integral) and not isinstance(n, bool | np.bool_)):
+        raise ResultError(f"{where}: n_evaluations is {_short(n)} ({type(n).__name__}); it "
+                          "must be an integer")
+    if r.seed is not None and not (isinstance(r.seed, numbers.Integral)
+                                   and not isinstance(r.seed, bool | np.bool_)):
+        raise ResultError(f"{where}: seed is {_short(r.seed)}; it must be an integer or None")
 
 
 def _short(v: Any, limit: int = 80) -> str:

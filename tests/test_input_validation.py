@@ -423,3 +423,43 @@ def test_compare_refuses_bad_numbers_before_computing(extra, fragments):
     for f in fragments:
         assert f in lines[0], (f, lines[0])
     assert time.perf_counter() - t0 < 5.0  # refused, not computed
+
+
+# ------------------------------------------------------------------------------ neighbours
+@pytest.mark.parametrize("kw, fragments", [
+    ({"failure_probability": "abc"}, ("failure_probability", "'abc'", "real number")),
+    ({"beta": None}, ("beta", "None")),
+    ({"log_probability": "x"}, ("log_probability", "'x'")),
+    ({"ci": 0.1}, ("ci", "0.1", "pair")),
+    ({"ci": (0.05, "x")}, ("ci", "'x'")),
+    ({"n_evaluations": "3"}, ("n_evaluations", "'3'", "integer")),
+    ({"elapsed_s": "x"}, ("elapsed_s", "'x'")),
+    ({"seed": "x"}, ("seed", "'x'")),
+])
+def test_record_fields_that_are_not_numbers(kw, fragments):
+    one_line_error(ResultError, lambda: record(**kw), "'t'", *fragments)
+
+
+def test_record_numbers_may_be_numpy_and_one_message_stays_one():
+    r = record(failure_probability=np.float64(0.1), beta=np.array(BETA_01),
+               n_evaluations=np.int64(3), seed=np.uint32(2), ci=[0.05, 0.2], messages="one note")
+    assert r.n_evaluations == 3 and r.ci == (0.05, 0.2) and r.messages == ("one note",)
+
+
+@pytest.mark.parametrize("parameters, fragments", [
+    ("abc", ("parameters", "'abc'", "mapping")),
+    (5, ("parameters", "5")),
+    ([rr.Parameter("a", normal(0, 1)), "b"], ("Parameter objects", "'b'")),
+])
+def test_parameter_space_of_something_else(parameters, fragments):
+    one_line_error(ModelError, lambda: ParameterSpace(parameters), *fragments)
+
+
+def test_parameter_space_of_a_generator():
+    space = ParameterSpace(rr.Parameter(n, normal(0, 1)) for n in "ab")
+    assert space.names == ("a", "b")
+
+
+def test_sensors_given_as_one_name():
+    assert StaticGain([1.0], "x1").sensors == ("x1",)  # not ('x', '1')
+    one_line_error(ModelError, lambda: StaticGain([1.0], 5), "sensors", "5")
