@@ -29,7 +29,7 @@ from __future__ import annotations
 import contextlib
 import math
 from collections.abc import Iterator
-from typing import Any
+from typing import Any, ClassVar
 
 import chaospy
 import numpy as np
@@ -150,6 +150,9 @@ class ChaospyPCE(Backend):
     method = "PCE"
     capabilities = Capabilities(design_point=False, importance_factors=False, rare_events=False,
                                 cdf=True, correlated_inputs=True, series_systems=True)
+    option_bounds: ClassVar[dict[str, tuple[float, float]]] = {
+        "order": (1, math.inf), "n_training": (1, math.inf), "n_validation": (1, math.inf),
+        "n_surrogate_samples": (1, math.inf)}
 
     def __init__(self, *, order: int = 3, scheme: str = "regression",
                  n_training: int | None = None, n_validation: int = 1000,
@@ -161,12 +164,13 @@ class ChaospyPCE(Backend):
         self.n_surrogate_samples = n_surrogate_samples
 
     # ------------------------------------------------------------------ fitting
-    def _check_options(self) -> None:
-        if self.scheme not in SCHEMES:
-            raise ModelError(f"unknown PCE scheme {self.scheme!r}; use one of {SCHEMES}")
-        _count(self.order, "order", 1)
-        _count(self.n_validation, "n_validation", 1)
-        _count(self.n_surrogate_samples, "n_surrogate_samples", 1)
+    def validate_options(self) -> None:
+        """Check the options' types and ranges (:meth:`Backend.validate_options`, at
+        construction) and the scheme's name."""
+        super().validate_options()
+        if not (isinstance(self.scheme, str) and self.scheme in SCHEMES):
+            raise ModelError(f"back-end {self.name!r}: option scheme={self.scheme!r} is an "
+                             f"unknown PCE scheme; use one of {SCHEMES}")
 
     def _fit(self, problem: ReliabilityProblem, rng: np.random.Generator, dist: Any,
              expansion: Any, messages: list[str],
@@ -254,7 +258,7 @@ class ChaospyPCE(Backend):
 
     # ------------------------------------------------------------------ analysis
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
-        self._check_options()
+        self.validate_options()  # again: an option may have been changed since construction
         q = problem.n_random
         with _inside_chaospy(f"generate_expansion (the order-{int(self.order)} Hermite "
                              f"expansion in {q} dimension{'s' if q > 1 else ''})"):

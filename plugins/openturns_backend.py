@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import openturns as ot
@@ -36,27 +36,32 @@ from robustrel.plugin import (
     ReliabilityProblem,
     ReliabilityResult,
     beta_from_probability,
-    check_sampling_budget,
     empirical_cdf,
     hookimpl,
     standard_normal,
 )
 
 from .openturns_translation import (
+    FORMULAS,
+    OT_COUNT,
+    SOLVERS,
+    CheckedOptions,
     SystemFunction,
     fitted_block,
     joint_distribution,
     run_subset,
     simulate,
 )
-from .sampling import TimeBudget
+from .sampling import POSITIVE, PROBABILITY, TimeBudget
 
 __all__ = ["OpenTURNSFORM", "OpenTURNSIS", "OpenTURNSMCS", "OpenTURNSSORM", "OpenTURNSSubset",
            "joint_distribution"]
 
-SOLVERS = {"AbdoRackwitz": ot.AbdoRackwitz, "SQP": ot.SQP, "Cobyla": ot.Cobyla}
-FORMULAS = ("hohenbichler", "breitung", "tvedt")
-TOLERANCES = ("absolute", "relative", "residual", "constraint")
+#: Closed ranges (``option_bounds``) of the FORM search's options (steps in standard
+#: deviations) and of the sampling back-ends'.
+FORM_BOUNDS = {"max_iterations": OT_COUNT, "gradient_step": (1e-12, 1.0)}
+SAMPLING_BOUNDS = {"target_cov": POSITIVE, "max_samples": OT_COUNT, "block_size": OT_COUNT,
+                   "max_time_s": POSITIVE}
 #: Largest accepted |g(x*)| / |g(mean)| at a FORM design point.
 RESIDUAL_TOLERANCE = 1e-3
 LIMIT_STATE_CHECK = "Analytical-LimitStateToleranceFactor"
@@ -69,7 +74,7 @@ def _seed(rng: np.random.Generator) -> int:
 
 
 # ---------------------------------------------------------------------- FORM and SORM
-class OpenTURNSFORM(Backend):
+class OpenTURNSFORM(CheckedOptions, Backend):
     """OpenTURNS FORM on the series-system limit state, one search started at the mean.
 
     Parameters
@@ -91,6 +96,7 @@ class OpenTURNSFORM(Backend):
     name = "openturns-form"
     method = "FORM"
     capabilities = Capabilities(design_point=True, importance_factors=True, rare_events=True)
+    option_bounds: ClassVar[dict[str, tuple[float, float]]] = FORM_BOUNDS
     #: Step of the event's Hessian (an option of SORM; FORM never asks for the Hessian).
     hessian_step: float = 1e-3
 
@@ -106,17 +112,10 @@ class OpenTURNSFORM(Backend):
 
     def _solver(self, problem: ReliabilityProblem,
                 fn: SystemFunction) -> ot.OptimizationAlgorithm:
-        if self.solver not in SOLVERS:
-            raise ModelError(f"unknown OpenTURNS solver {self.solver!r}; use one of "
-                             f"{list(SOLVERS)}")
         solver = SOLVERS[self.solver]()
         solver.setCheckStatus(False)  # a failed search is reported, not raised
         solver.setMaximumIterationNumber(int(self.max_iterations))
         for kind, value in (self.tolerances or {}).items():
-            if kind not in TOLERANCES:
-                raise ModelError(f"unknown tolerance {kind!r}; use some of {TOLERANCES}")
-            if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-                raise ModelError(f"tolerances[{kind!r}] must be a number > 0, got {value!r}")
             getattr(solver, f"setMaximum{kind.capitalize()}Error")(float(value))
         start = dict(zip(problem.space.random_names, fn.base[fn.index], strict=True))
         unknown = set(self.starting_point or {}) - set(start)
@@ -202,6 +201,7 @@ class OpenTURNSFORM(Backend):
             })
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
+        self.validate_options()  # again: an option may have been changed since construction
         _, dp, messages, diag = self._run(problem, SystemFunction(problem, self.name))
         return ReliabilityResult(
             method=self.method, backend=self.name,
@@ -230,6 +230,8 @@ class OpenTURNSSORM(OpenTURNSFORM):
 
     name = "openturns-sorm"
     method = "SORM"
+    option_bounds: ClassVar[dict[str, tuple[float, float]]] = {**FORM_BOUNDS,
+                                                               "hessian_step": (1e-12, 1.0)}
 
     def __init__(self, *, formula: str = "hohenbichler", hessian_step: float = 1e-3,
                  solver: str = "AbdoRackwitz", max_iterations: int = 100,
@@ -261,8 +263,7 @@ class OpenTURNSSORM(OpenTURNSFORM):
                                  res.getIsStandardPointOriginInFailureSpace())
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
-        if self.formula not in FORMULAS:
-            raise ModelError(f"unknown SORM formula {self.formula!r}; use one of {FORMULAS}")
+        self.validate_options()
         fn = SystemFunction(problem, self.name)
         res, dp, messages, diag = self._run(problem, fn)
         sres = self._curvatures(fn, res, dp, messages)
@@ -326,6 +327,7 @@ class OpenTURNSMCS(Backend):
     method = "MCS"
     capabilities = Capabilities(cdf=True, series_systems=True)  # samples the exact union
     sample_check = 0  # the answer is a crude sample itself
+    option_bounds: ClassVar[dict[str, tuple[float, float]]] = SAMPLING_BOUNDS
 
     def __init__(self, *, target_cov: float = 0.05, max_samples: int = 200_000,
                  block_size: int = 1000, max_time_s: float | None = None) -> None:
@@ -335,7 +337,7 @@ class OpenTURNSMCS(Backend):
         self.max_time_s = max_time_s
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
-        check_sampling_budget(self.target_cov, self.max_samples, self.block_size)
+        self.validate_options()  # again: an option may have been changed since construction
         clock = TimeBudget(self.max_time_s, self.block_size)
         seed = _seed(rng)
         fn = SystemFunction(problem, self.name, record=True)
@@ -349,7 +351,7 @@ class OpenTURNSMCS(Backend):
         return _sampled(self, *out, diag, cdf=cdf)
 
 
-class OpenTURNSIS(Backend):
+class OpenTURNSIS(CheckedOptions, Backend):
     """Importance sampling around the OpenTURNS FORM design point, in standard space.
 
     A unit normal density centred at FORM's standard-space design point samples the
@@ -371,6 +373,7 @@ class OpenTURNSIS(Backend):
     name = "openturns-is"
     method = "IS"
     capabilities = Capabilities(rare_events=True)
+    option_bounds: ClassVar[dict[str, tuple[float, float]]] = {**SAMPLING_BOUNDS, **FORM_BOUNDS}
 
     def __init__(self, *, target_cov: float = 0.1, max_samples: int = 10_000,
                  block_size: int = 100, solver: str = "AbdoRackwitz", max_iterations: int = 100,
@@ -386,7 +389,7 @@ class OpenTURNSIS(Backend):
         self.sample_check = sample_check
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
-        check_sampling_budget(self.target_cov, self.max_samples, self.block_size)
+        self.validate_options()  # again: an option may have been changed since construction
         clock = TimeBudget(self.max_time_s, self.block_size)
         form = OpenTURNSFORM(solver=self.solver, max_iterations=self.max_iterations,
                              gradient_step=self.gradient_step)
@@ -446,6 +449,10 @@ class OpenTURNSSubset(Backend):
     name = "openturns-subset"
     method = "Subset"
     capabilities = Capabilities(rare_events=True, series_systems=True)
+    option_bounds: ClassVar[dict[str, tuple[float, float]]] = {
+        "conditional_probability": PROBABILITY, "block_size": OT_COUNT,
+        "max_outer_sampling": OT_COUNT, "proposal_range": POSITIVE, "max_time_s": POSITIVE,
+        "target_cov": POSITIVE}
 
     def __init__(self, *, conditional_probability: float = 0.1, block_size: int = 100,
                  max_outer_sampling: int = 10, proposal_range: float = 2.0,
@@ -458,10 +465,7 @@ class OpenTURNSSubset(Backend):
         self.target_cov = target_cov
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
-        if not 0 < self.conditional_probability < 1:
-            raise ModelError("conditional_probability must be in (0, 1), got "
-                             f"{self.conditional_probability!r}")
-        check_sampling_budget(self.target_cov, self.max_outer_sampling, self.block_size)
+        self.validate_options()  # again: an option may have been changed since construction
         clock = TimeBudget(self.max_time_s, self.block_size)
         seed = _seed(rng)
         fn = SystemFunction(problem, self.name, record=True)

@@ -23,7 +23,7 @@ import contextlib
 import math
 import re
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -41,12 +41,74 @@ from robustrel.plugin import (
 
 from .sampling import BATCH_TIME_SHARE, TimeBudget
 
-__all__ = ["FOREIGN_ERRORS", "SystemFunction", "fitted_block",
-           "joint_distribution", "run_subset", "simulate"]
+__all__ = ["FOREIGN_ERRORS", "FORMULAS", "OT_COUNT", "SOLVERS", "TOLERANCES", "CheckedOptions",
+           "SystemFunction", "fitted_block", "joint_distribution", "run_subset", "simulate"]
+
+#: Closed range of a count OpenTURNS takes (an unsigned integer: iterations, blocks, samples).
+OT_COUNT = (1, 1e15)
 
 #: Exceptions from inside OpenTURNS that become an AnalysisError (robustrel's own pass through).
 FOREIGN_ERRORS = (RuntimeError, TypeError, ValueError, ArithmeticError, LookupError,
                   np.linalg.LinAlgError)
+
+
+def seed_openturns(rng: np.random.Generator) -> int:
+    """Seed OpenTURNS' generator from ``rng``; return the seed.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The analysis' generator.
+    """
+    seed = int(rng.integers(0, 2 ** 31 - 1))
+    ot.RandomGenerator.SetSeed(seed)
+    return seed
+
+
+#: The OpenTURNS solvers of a FORM search, the SORM formulas and the solvers' tolerances.
+SOLVERS = {"AbdoRackwitz": ot.AbdoRackwitz, "SQP": ot.SQP, "Cobyla": ot.Cobyla}
+FORMULAS = ("hohenbichler", "breitung", "tvedt")
+TOLERANCES = ("absolute", "relative", "residual", "constraint")
+
+
+class CheckedOptions:
+    """Mixin of the OpenTURNS back-ends: after the checks of types and ranges
+    (:meth:`Backend.validate_options`, at construction), the names in ``solver`` and
+    ``formula`` and the ``tolerances`` mapping, where the back-end has them."""
+
+    def validate_options(self) -> None:
+        """Raise a :class:`ModelError` naming the first option that is wrong."""
+        super().validate_options()  # type: ignore[misc]
+        name = getattr(self, "name", "openturns")
+        for option, choices in (("solver", SOLVERS), ("formula", FORMULAS)):
+            value = getattr(self, option, None)
+            if hasattr(self, option) and not (isinstance(value, str) and value in choices):
+                raise ModelError(f"back-end {name!r}: option {option}={value!r} is unknown; "
+                                 f"use one of {list(choices)}")
+        tolerances = getattr(self, "tolerances", None)
+        if tolerances is not None and not isinstance(tolerances, Mapping):
+            raise ModelError(f"back-end {name!r}: option tolerances={tolerances!r} must be a "
+                             f"mapping of some of {TOLERANCES} to numbers > 0, or None")
+        for kind, value in (tolerances or {}).items():
+            if kind not in TOLERANCES:
+                raise ModelError(f"back-end {name!r}: option tolerances names an unknown "
+                                 f"tolerance {kind!r}; use some of {TOLERANCES}")
+            if (isinstance(value, bool) or not isinstance(value, int | float)
+                    or not 0 < value < math.inf):
+                raise ModelError(f"back-end {name!r}: option tolerances[{kind!r}] must be a "
+                                 f"number > 0, got {value!r}")
+
+
+def _estimate(res: Any, messages: list[str]) -> tuple[float, tuple[float, float], float]:
+    """An OpenTURNS estimate, its 95 % interval and c.o.v., clipped to [0, 1] (an importance
+    sampling mean can exceed 1; a message says so)."""
+    p = float(res.getProbabilityEstimate())
+    cov = float(res.getCoefficientOfVariation()) if p > 0 else math.inf
+    half = float(standard_normal.ppf(0.975)) * p * cov if p > 0 else 0.0
+    if p > 1:
+        messages.append(f"the weighted estimate {p:.4g} exceeds 1; p is reported as 1 and its "
+                        "interval clipped to [0, 1]")
+    return min(p, 1.0), (min(max(0.0, p - half), 1.0), min(1.0, p + half)), cov
 
 
 def _scipy_parameters(dist: Any) -> dict[str, float]:
@@ -345,11 +407,9 @@ def simulate(algo: Any, fn: SystemFunction, what: str, block: int, clock: TimeBu
         algo.setMaximumTimeDuration(max(clock.remaining, 1e-6))
     t0 = time.perf_counter()
     fn.run(algo, what)
-    res = algo.getResult()
-    p = float(res.getProbabilityEstimate())
-    cov = float(res.getCoefficientOfVariation()) if p > 0 else math.inf
-    half = float(standard_normal.ppf(0.975)) * p * cov if p > 0 else 0.0
-    n = int(res.getOuterSampling()) * int(res.getBlockSize())
+    notes: list[str] = []
+    p, ci, cov = _estimate(algo.getResult(), notes)
+    n = int(algo.getResult().getOuterSampling()) * int(algo.getResult().getBlockSize())
     clock.record(n, time.perf_counter() - t0)
     messages = []
     if not cov <= target_cov:
@@ -358,7 +418,7 @@ def simulate(algo: Any, fn: SystemFunction, what: str, block: int, clock: TimeBu
             if clock.out() and n < max_samples else
             f"out of budget: coefficient of variation {cov:.3g} > target {target_cov:g} after "
             f"{n} samples")
-    return p, (max(0.0, p - half), min(1.0, p + half)), cov, n, messages
+    return p, ci, cov, n, messages + notes
 
 #: Levels whose thresholds do not fall after which subset sampling is stopped as stalled.
 STALLED_LEVELS = 3
@@ -406,11 +466,9 @@ def run_subset(algo: Any, fn: SystemFunction, what: str,
     n = fn.points
     clock.record(n, time.perf_counter() - t0)
     if not stalled and not any(timed_out):
-        res = algo.getResult()
-        p = float(res.getProbabilityEstimate())
-        cov = float(res.getCoefficientOfVariation()) if p > 0 else math.inf
-        half = float(standard_normal.ppf(0.975)) * p * cov if p > 0 else 0.0
-        return p, (max(0.0, p - half), min(1.0, p + half)), cov, n, []
+        notes: list[str] = []
+        p, ci, cov = _estimate(algo.getResult(), notes)
+        return p, ci, cov, n, notes
     levels = list(map(float, algo.getProbabilityEstimatePerStep()))
     thresholds = list(map(float, algo.getThresholdPerStep()))
     if stalled:

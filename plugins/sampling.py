@@ -8,13 +8,19 @@ and each later one is sized from the measured cost per point to take at most a q
 time left (and at most ten times the previous one), so that a slow, unvectorised limit state
 overruns the budget by at most one such batch.  A run stopped by the clock returns its estimate
 so far with status ``not_converged``.
+
+The options are checked when a back-end is constructed (``option_bounds``: counts >= 1,
+tolerances and time budgets > 0, confidence levels in (0, 1)).  Importance sampling works in
+logarithms (log weights, log sums), so that it answers below the float range (``beta`` beyond
+about 37.5) with ``log_probability``; its weighted mean, which can exceed 1, is clipped to
+[0, 1] with its interval.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy import special, stats
@@ -26,14 +32,22 @@ from robustrel.plugin import (
     ReliabilityProblem,
     ReliabilityResult,
     beta_from_probability,
-    check_sampling_budget,
     clopper_pearson,
     empirical_cdf,
     get_registry,
     hookimpl,
 )
 
-__all__ = ["ImportanceSampling", "MonteCarlo", "TimeBudget", "check_time_budget"]
+__all__ = ["COUNT", "POSITIVE", "PROBABILITY", "ImportanceSampling", "MonteCarlo", "TimeBudget",
+           "beta_from_log", "check_time_budget", "clipped_estimate", "log_importance_estimate",
+           "log_importance_weights"]
+
+#: Closed range of a count option (samples, batch sizes, iterations).
+COUNT = (1, math.inf)
+#: Closed range of an option that must be > 0 (tolerances, targets, time budgets).
+POSITIVE = (1e-300, math.inf)
+#: Closed range of a probability or confidence level, which must lie in (0, 1).
+PROBABILITY = (1e-12, 1.0 - 1e-12)
 
 #: Points of the first batch of a run with a time budget (its cost per point is not yet known).
 FIRST_TIMED_BATCH = 1
@@ -172,6 +186,9 @@ class MonteCarlo(Backend):
     method = "MCS"
     capabilities = Capabilities(cdf=True, correlated_inputs=True, series_systems=True)
     sample_check = 0  # the answer is a crude sample itself
+    option_bounds: ClassVar[dict[str, tuple[float, float]]] = {
+        "target_cov": POSITIVE, "max_samples": COUNT, "batch_size": COUNT,
+        "confidence": PROBABILITY, "max_time_s": POSITIVE}
 
     def __init__(self, *, target_cov: float = 0.05, max_samples: int = 1_000_000,
                  batch_size: int = 100_000, confidence: float = 0.95,
@@ -183,7 +200,7 @@ class MonteCarlo(Backend):
         self.max_time_s = max_time_s
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
-        check_sampling_budget(self.target_cov, self.max_samples, self.batch_size)
+        self.validate_options()  # again: an option may have been changed since construction
         clock = TimeBudget(self.max_time_s, self.batch_size)
         n = k = 0
         values: list[np.ndarray] = []
@@ -229,7 +246,10 @@ class ImportanceSampling(Backend):
     weight by ``1 / defensive`` so that a strongly curved or second failure region the design
     points do not cover cannot make the estimator's variance explode unseen.  The design-point
     search is run by the registered back-end ``design_point_method`` and its evaluations are
-    added to this analysis' count.
+    added to this analysis' count.  The estimator is computed in logarithms, so that a
+    probability below the float range keeps its ``log_probability`` and a finite ``beta``
+    (the logs of the interval's ends are in ``diagnostics["log_ci"]``); an estimate above 1 is
+    reported as 1, with a message, and the interval is clipped to [0, 1].
 
     Parameters
     ----------
@@ -255,6 +275,10 @@ class ImportanceSampling(Backend):
     name = "is"
     method = "IS"
     capabilities = Capabilities(rare_events=True, correlated_inputs=True, series_systems=True)
+    option_bounds: ClassVar[dict[str, tuple[float, float]]] = {
+        "target_cov": POSITIVE, "max_samples": COUNT, "batch_size": COUNT,
+        "window": (0.0, math.inf), "defensive": (0.0, 1.0), "confidence": PROBABILITY,
+        "max_time_s": POSITIVE}
 
     def __init__(self, *, target_cov: float = 0.1, max_samples: int = 20_000,
                  batch_size: int = 500, design_point_method: str = "form", window: float = 3.0,
@@ -269,28 +293,51 @@ class ImportanceSampling(Backend):
         self.confidence = confidence
         self.max_time_s = max_time_s
 
-    def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
-        check_sampling_budget(self.target_cov, self.max_samples, self.batch_size)
-        clock = TimeBudget(self.max_time_s, self.batch_size)
-        finder = get_registry().create(self.design_point_method)
-        finder.require("design_point")
-        finder.sample_check = 0  # this analysis' answer is checked as a whole
-        form = finder.analyze(problem)
-        problem.counter.add(form.n_evaluations)  # the search is part of this analysis' cost
+    def validate_options(self) -> None:
+        """Check the options (:meth:`Backend.validate_options`) and that ``defensive`` < 1."""
+        super().validate_options()
+        if self.defensive >= 1:
+            raise ModelError(f"back-end {self.name!r}: option defensive={self.defensive!r} must "
+                             "lie in [0, 1): a defensive share of 1 leaves no samples to the "
+                             "design points")
+
+    def _mixture(self, problem: ReliabilityProblem,
+                 form: ReliabilityResult) -> tuple[np.ndarray, np.ndarray]:
+        """Centres and log weights of the components of the sampling density.
+
+        Parameters
+        ----------
+        problem : ReliabilityProblem
+            The problem (its number of random parameters).
+        form : ReliabilityResult
+            The design-point search, most important design point first.
+        """
         points = [p for p in form.design_points
                   if p.beta <= form.design_points[0].beta + self.window]
-        if not 0 <= self.defensive < 1:
-            raise ModelError(f"defensive must be in [0, 1), got {self.defensive!r}")
+        if not points:
+            raise ModelError(f"no design point lies within window={self.window!r} of the most "
+                             f"probable one (beta = {form.design_points[0].beta!r})")
         centres = np.array([p.u for p in points])
         logw = -0.5 * np.array([p.beta for p in points]) ** 2  # ~ FORM probabilities
         logw = logw - special.logsumexp(logw) + np.log1p(-self.defensive)
         if self.defensive > 0:  # the standard normal as one more component
             centres = np.vstack([centres, np.zeros(problem.n_random)])
             logw = np.append(logw, np.log(self.defensive))
+        return centres, logw
+
+    def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
+        self.validate_options()  # again: an option may have been changed since construction
+        clock = TimeBudget(self.max_time_s, self.batch_size)
+        finder = get_registry().create(self.design_point_method)
+        finder.require("design_point")
+        finder.sample_check = 0  # this analysis' answer is checked as a whole
+        form = finder.analyze(problem)
+        problem.counter.add(form.n_evaluations)  # the search is part of this analysis' cost
+        centres, logw = self._mixture(problem, form)
         q = problem.n_random
         n = 0
-        s1 = s2 = 0.0
-        cov = np.inf
+        log_s1 = log_s2 = -math.inf  # logs of the sums of the weights and of their squares
+        log_p, cov = -math.inf, math.inf
         least = min(int(self.batch_size), int(self.max_samples))  # trusted c.o.v.
         while n < self.max_samples:  # at least one batch, also when the time is out
             m = clock.next_batch(self.max_samples - n)
@@ -299,26 +346,16 @@ class ImportanceSampling(Backend):
             u = centres[which] + rng.standard_normal((m, q))
             g = problem.system_g_u(u)
             clock.record(m, time.perf_counter() - t0)
-            # log phi(u) - log h(u), h = sum_k w_k phi(u - c_k)
-            log_h = special.logsumexp(
-                logw[None, :] - 0.5 * ((u[:, None, :] - centres[None]) ** 2).sum(axis=2), axis=1)
-            w = np.where(g <= 0, np.exp(-0.5 * (u * u).sum(axis=1) - log_h), 0.0)
-            s1 += w.sum()
-            s2 += (w * w).sum()
+            lw = log_importance_weights(u[g <= 0], centres, logw)  # the failures' weights
+            if lw.size:
+                log_s1 = float(np.logaddexp(log_s1, special.logsumexp(lw)))
+                log_s2 = float(np.logaddexp(log_s2, special.logsumexp(2.0 * lw)))
             n += m
-            p = s1 / n
-            if p > 0:
-                var = max(s2 / n - p * p, 0.0) / n
-                cov = np.sqrt(var) / p
-                if cov <= self.target_cov and n >= least:
-                    break
-            if clock.out():
+            log_p, cov = log_importance_estimate(log_s1, log_s2, n)
+            if (cov <= self.target_cov and n >= least) or clock.out():
                 break
-        p = s1 / n
-        sd = p * cov if np.isfinite(cov) else 0.0
-        z = float(stats.norm.ppf(0.5 + self.confidence / 2))
-        ci = (max(p - z * sd, 0.0), p + z * sd) if p > 0 else (0.0, 0.0)
         status, messages = "converged", list(form.messages)
+        p, log_p, ci, log_ci = clipped_estimate(log_p, cov, self.confidence, messages)
         if cov > self.target_cov or n < least:
             status = "not_converged"
             messages.append(
@@ -329,12 +366,101 @@ class ImportanceSampling(Backend):
                 f"{self.target_cov:g} after {n} samples")
         return ReliabilityResult(
             method=self.method, backend=self.name, status=status, failure_probability=p,
-            beta=beta_from_probability(p), ci=ci, design_points=form.design_points,
-            importance=dict(form.importance), messages=tuple(messages),
+            beta=beta_from_log(p, log_p), log_probability=log_p, ci=ci,
+            design_points=form.design_points, importance=dict(form.importance),
+            messages=tuple(messages),
             diagnostics={"n_samples": n, "cov": float(cov), "n_centres": len(centres),
-                         "design_point_evaluations": form.n_evaluations,
+                         "log_ci": log_ci, "design_point_evaluations": form.n_evaluations,
                          "design_point_s": form.elapsed_s,
-                         "form_probability": form.failure_probability, **clock.diagnostics()})
+                         "form_probability": form.failure_probability,
+                         "form_log_probability": form.log_probability, **clock.diagnostics()})
+
+
+def log_importance_weights(u: np.ndarray, centres: np.ndarray, logw: np.ndarray) -> np.ndarray:
+    """``log phi(u) - log h(u)`` for the mixture ``h = sum_k w_k phi(u - c_k)`` of unit normals.
+
+    Finite far below the float range of the weights themselves (``|u| = 40``).
+
+    Parameters
+    ----------
+    u : ndarray, shape (N, q)
+        Standard normal points.
+    centres : ndarray, shape (K, q)
+        Centres of the mixture's components.
+    logw : ndarray, shape (K,)
+        Log weights of the components (their exponentials sum to 1).
+    """
+    if not len(u):
+        return np.empty(0)
+    log_h = special.logsumexp(
+        logw[None, :] - 0.5 * ((u[:, None, :] - centres[None]) ** 2).sum(axis=2), axis=1)
+    return -0.5 * (u * u).sum(axis=1) - log_h
+
+
+def log_importance_estimate(log_s1: float, log_s2: float, n: int) -> tuple[float, float]:
+    """``log p`` and the coefficient of variation of the importance-sampling mean.
+
+    ``p = s1 / n`` and ``c.o.v.^2 = (n s2 / s1^2 - 1) / n``, computed from the logs of the sums
+    ``s1`` of the weights and ``s2`` of their squares (``n s2 / s1^2`` lies in [1, n]).
+
+    Parameters
+    ----------
+    log_s1, log_s2 : float
+        Logs of the sums of the failures' weights and of their squares (``-inf`` for none).
+    n : int
+        Samples drawn.
+    """
+    if log_s1 == -math.inf:
+        return -math.inf, math.inf
+    ratio = math.exp(min(log_s2 + math.log(n) - 2.0 * log_s1, 700.0))
+    return log_s1 - math.log(n), math.sqrt(max(ratio - 1.0, 0.0) / n)
+
+
+def clipped_estimate(log_p: float, cov: float, confidence: float, messages: list[str]
+                     ) -> tuple[float, float, tuple[float, float], tuple[float, float]]:
+    """The estimate and its normal-approximation interval, clipped to [0, 1].
+
+    A weighted mean can exceed 1 (a problem that fails almost everywhere); it is reported as 1,
+    with a message.  Returns ``p``, ``log p``, the interval and the logs of its ends.
+
+    Parameters
+    ----------
+    log_p : float
+        Log of the (unclipped) estimate.
+    cov : float
+        Its coefficient of variation.
+    confidence : float
+        Level of the interval.
+    messages : list of str
+        The messages of the answer (a clipped estimate adds one).
+    """
+    if not math.isfinite(cov):  # no failure: p = 0 exactly
+        return 0.0, -math.inf, (0.0, 0.0), (-math.inf, -math.inf)
+    half = float(stats.norm.ppf(0.5 + confidence / 2)) * cov
+    log_ci = (min(log_p + math.log(1.0 - half), 0.0) if half < 1 else -math.inf,
+              min(log_p + math.log1p(half), 0.0))
+    if log_p > 0:
+        messages.append(
+            f"the weighted estimate {math.exp(log_p):.4g} exceeds 1 (the weights of a problem "
+            "that fails almost everywhere, at the mean, say, need not average to at most 1); "
+            "p is reported as 1 and its interval clipped to [0, 1]")
+        log_p = 0.0
+    return math.exp(log_p), log_p, (math.exp(log_ci[0]), math.exp(log_ci[1])), log_ci
+
+
+def beta_from_log(p: float, log_p: float) -> float:
+    """``-Phi^{-1}(p)``, through ``log p`` where ``p`` is below the float range.
+
+    Parameters
+    ----------
+    p : float
+        The probability.
+    log_p : float
+        Its logarithm.
+    """
+    if p >= 1e-300 or not math.isfinite(log_p):
+        return beta_from_probability(p)
+    return float(-special.ndtri_exp(log_p))
 
 
 @hookimpl
