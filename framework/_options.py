@@ -54,6 +54,27 @@ def _words(kinds: set[type], none: bool) -> str:
     return " or ".join(names)
 
 
+def _options_of(cls: type) -> dict[str, Any]:
+    """The named ``__init__`` arguments of a back-end class and of the classes it inherits
+    from (a subclass forwarding ``**options`` to its parent keeps the parent's), with their
+    type hints (None where there is none or it cannot be resolved)."""
+    named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    out: dict[str, Any] = {}
+    for klass in cls.__mro__:
+        init = klass.__dict__.get("__init__")
+        if init is None or klass is object:
+            continue
+        init = getattr(init, "__wrapped__", init)
+        try:
+            hints = typing.get_type_hints(init)
+        except Exception:  # an unresolvable hint: nothing to check by type
+            hints = {}
+        for name, param in inspect.signature(init).parameters.items():
+            if name != "self" and param.kind in named and name not in out:
+                out[name] = hints.get(name)
+    return out
+
+
 def validate_options(backend: Any, bounds: Mapping[str, tuple[float, float]]) -> None:
     """Raise a :class:`ModelError` naming the first option of the wrong type or out of range.
 
@@ -65,18 +86,12 @@ def validate_options(backend: Any, bounds: Mapping[str, tuple[float, float]]) ->
     bounds : mapping option -> (low, high)
         Closed numeric ranges of options (``(1, inf)`` for a count).
     """
-    init = type(backend).__init__
-    try:
-        hints = typing.get_type_hints(init)
-    except Exception:  # an unresolvable hint: nothing to check by type
-        hints = {}
     label = getattr(backend, "name", "") or type(backend).__name__
-    named = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-    for name, param in inspect.signature(init).parameters.items():
-        if name == "self" or param.kind not in named or not hasattr(backend, name):
+    for name, hint in _options_of(type(backend)).items():
+        if not hasattr(backend, name):
             continue
         value = getattr(backend, name)
-        allowed = _allowed(hints.get(name))
+        allowed = _allowed(hint)
         if allowed is not None:
             kinds, none = allowed
             if (value is None and not none) or (value is not None and not _matches(value, kinds)):

@@ -273,10 +273,7 @@ MODEL = [
          raises(ModelError, "(2, 2)", "(1, 1)", "('a',)"), "correlation-over-deterministic"),
     case("correlation given as a word",
          lambda: ParameterSpace({"a": N(), "b": N()}, "identity"),
-         raises(ModelError, "correlation"), "correlation-as-text",
-         bug("ParameterSpace(..., correlation='identity') raises NumPy's ValueError 'could not "
-             "convert string to float' without naming the correlation "
-             "(framework/_parameters.py, np.array(correlation, dtype=float))")),
+         raises(ModelError, "correlation"), "correlation-as-text"),
     case("Pearson correlation -0.95 of two skewed lognormals (unreachable)",
          lambda: ParameterSpace.nataf({"a": lognormal(1, 2), "b": lognormal(1, 2)},
                                       [[1, -0.95], [-0.95, 1]]),
@@ -304,10 +301,7 @@ MODEL = [
     case("normal with an infinite std", lambda: normal(0, np.inf, name="m"),
          raises(ModelError, "'m'", "inf"), "normal-infinite-std"),
     case("normal with its std as text", lambda: normal(0, "1", name="m"),
-         raises(ModelError, "'m'"), "normal-std-as-text",
-         bug("normal(0, '1') raises NumPy's TypeError \"ufunc 'isfinite' not supported\" "
-             "without naming the parameter or the std (framework/_distributions.py, "
-             "_check_spread)")),
+         raises(ModelError, "'m'"), "normal-std-as-text"),
     case("normal with a NaN mean", lambda: rr.Parameter("a", normal(np.nan, 1)),
          raises(ModelError, "'a'", "mean nan"), "normal-nan-mean"),
     case("lognormal with mean 0", lambda: lognormal(0, 1, name="k"),
@@ -331,23 +325,15 @@ MODEL = [
          lambda: ShearBuilding(3, actuator_floor=4),
          raises(ModelError, "actuator_floor", "1..3", "4"), "building-actuator-above-roof"),
     case("n_stories as a word", lambda: ShearBuilding("three"),
-         raises(ModelError, "n_stories", "'three'"), "building-stories-as-text",
-         bug("ShearBuilding('three') raises int()'s ValueError \"invalid literal for int() "
-             "with base 10\" without naming n_stories (framework/_structures.py, "
-             "ShearBuilding.__init__)")),
+         raises(ModelError, "n_stories", "'three'"), "building-stories-as-text"),
     case("actuator_floor=1.5 (between floors)", lambda: ShearBuilding(3, actuator_floor=1.5),
-         raises(ModelError, "actuator_floor", "1.5"), "building-fractional-actuator-floor",
-         bug("ShearBuilding(3, actuator_floor=1.5) is accepted and silently truncated to "
-             "floor 1 (int(1.5)): a quiet change of the model (framework/_structures.py, "
-             "ShearBuilding.__init__ checks only the range)")),
+         raises(ModelError, "actuator_floor", "1.5"), "building-fractional-actuator-floor"),
     case("StaticGain with a NaN gain", lambda: StaticGain([np.nan, 1.0], ("x", "v")),
          raises(ModelError, "non-finite"), "gain-nan"),
     case("StaticGain with no sensors", lambda: StaticGain([], ()),
          raises(ModelError, "sensors", "non-empty"), "gain-no-sensors"),
     case("StaticGain with a gain that is a word", lambda: StaticGain("big", ("x",)),
-         raises(ModelError, "gain"), "gain-as-text",
-         bug("StaticGain('big', ('x',)) raises NumPy's ValueError 'could not convert string "
-             "to float' without naming the gain (framework/_controllers.py)")),
+         raises(ModelError, "gain"), "gain-as-text"),
     case("discrete-time controller",
          lambda: LTIController(control.ss([[0.5]], [[1]], [[1]], [[0]], 0.1), ("x",)),
          raises(ModelError, "continuous-time"), "controller-discrete-time"),
@@ -376,16 +362,10 @@ MODEL = [
          raises(ModelError, "'x3'"), "sensor-of-another-building"),
     case("ClosedLoop given the name of a structure",
          lambda: ClosedLoop("building", LQR, Delay()),
-         raises(ModelError, "structure"), "loop-structure-as-text",
-         bug("ClosedLoop('building', ...) fails with AttributeError \"'str' object has no "
-             "attribute 'check_outputs'\" (framework/_closed_loop.py, ClosedLoop.__init__ "
-             "checks no types)")),
+         raises(ModelError, "structure"), "loop-structure-as-text"),
     case("ClosedLoop given the delay as a number of seconds",
          lambda: ClosedLoop(ShearBuilding(1), LQR, 0.02),
-         raises(ModelError, "delay"), "loop-delay-as-number",
-         bug("ClosedLoop(..., delay=0.02) fails with AttributeError \"'float' object has no "
-             "attribute 'feedthrough'\" instead of saying that a delay is a Delay('tau') "
-             "(framework/_closed_loop.py)")),
+         raises(ModelError, "delay"), "loop-delay-as-number"),
     case("Stability of a string", lambda: Stability("loop"),
          raises(ModelError, "ClosedLoop", "str"), "stability-not-a-loop"),
     case("cluster_tolerance 1.5", lambda: Stability(LOOP, cluster_tolerance=1.5),
@@ -397,9 +377,7 @@ MODEL = [
     case("RMS control target 0", lambda: RMSControl(LOOP, 0.0),
          raises(ModelError, "threshold", "0"), "rms-threshold-zero"),
     case("RMS target as text", lambda: RMSResponse(LOOP, "x", "0.018"),
-         raises(ModelError, "threshold"), "rms-threshold-as-text",
-         bug("RMSResponse(loop, 'x', '0.018') raises NumPy's TypeError \"ufunc 'isfinite' "
-             "not supported\" without naming the threshold (framework/_rms_limit_states.py)")),
+         raises(ModelError, "threshold"), "rms-threshold-as-text"),
     case("RMS of a response that does not exist", lambda: RMSResponse(LOOP, "displacement", 1),
          raises(ModelError, "'displacement'", "'x'"), "rms-unknown-response"),
     case("negative spectral density",
@@ -418,10 +396,7 @@ MODEL = [
     case("complex spectral density",
          lambda: ReliabilityProblem(sp.sdof_space(),
                                     RMSResponse(LOOP, "x", 0.018, spectral_density=1j)),
-         raises(ModelError, "spectral_density"), "spectral-density-complex",
-         bug("spectral_density=1j raises float()'s TypeError 'float() argument must be a "
-             "string or a real number' without naming spectral_density "
-             "(framework/_response.py, check_spectral_density)")),
+         raises(ModelError, "spectral_density"), "spectral-density-complex"),
     case("rms() of an unknown output",
          lambda: rr.rms(LOOP, mean_values(sp.sdof_problem("lqr", "stability")), ["q"]),
          raises(ModelError, "'q'"), "rms-function-unknown-output"),
@@ -619,38 +594,22 @@ OPTIONS = [
     case("mcs max_time_s=0 (checked when analysing)", run(linear, "mcs", max_time_s=0),
          raises(ModelError, "max_time_s", "0"), "mcs-time-zero"),
     case("mcs max_samples=-5 at construction", create("mcs", max_samples=-5),
-         raises(ModelError, "max_samples", "-5"), "mcs-samples-negative-at-construction",
-         bug("get_registry().create('mcs', max_samples=-5) succeeds: sampling budgets are "
-             "checked only inside _analyze (check_sampling_budget), so the CLI turns them "
-             "into error rows with exit 0 (plugins/sampling.py declares no option_bounds)")),
+         raises(ModelError, "max_samples", "-5"), "mcs-samples-negative-at-construction"),
     case("mcs confidence=1.5", run(linear, "mcs", confidence=1.5, max_samples=20_000),
-         raises(ModelError, "confidence=1.5", "'mcs'"), "mcs-confidence-out-of-range",
-         bug("create('mcs', confidence=1.5) succeeds; the analysis samples its whole budget "
-             "and then fails inside clopper_pearson ('clopper_pearson needs ... "
-             "confidence=1.5'), naming the helper, not the option")),
+         raises(ModelError, "confidence=1.5", "'mcs'"), "mcs-confidence-out-of-range"),
     case("is window=-1", run(linear, "is", window=-1),
-         raises(ModelError, "window"), "is-window-negative",
-         bug("analyze(..., 'is', window=-1) gives AnalysisError 'back-end is (IS) failed with "
-             "ValueError: all the input array dimensions ...; this is a fault of the back-end' "
-             "instead of a ModelError naming window (plugins/sampling.py, ImportanceSampling "
-             "has no option_bounds; no centre is left)")),
+         raises(ModelError, "window"), "is-window-negative"),
     case("is defensive=1.5 (checked when analysing)", run(linear, "is", defensive=1.5),
          raises(ModelError, "defensive", "1.5"), "is-defensive-out-of-range"),
     case("is with a design-point method that has no design points",
          run(linear, "is", design_point_method="mcs"),
          raises(CapabilityError, "'mcs'", "design_point"), "is-design-points-from-mcs"),
     case("chaospy-pce order=-1 at construction", create("chaospy-pce", order=-1),
-         raises(ModelError, "order", "-1"), "pce-order-negative-at-construction",
-         bug("create('chaospy-pce', order=-1) succeeds; the option is checked only when "
-             "analysing (plugins/chaospy_pce.py declares no option_bounds)")),
+         raises(ModelError, "order", "-1"), "pce-order-negative-at-construction"),
     case("chaospy-pce order='three'", create("chaospy-pce", order="three"),
          raises(ModelError, "order='three'"), "pce-order-text"),
     case("openturns-form max_iterations=-1", run(linear, "openturns-form", max_iterations=-1),
-         raises(ModelError, "max_iterations"), "openturns-form-iterations-negative",
-         bug("openturns-form accepts max_iterations=-1 at construction and fails in "
-             "OpenTURNS: AnalysisError 'failed with OverflowError: in method "
-             "OptimizationAlgorithmImplementation_setMaximumIterationNumber ...; this is a "
-             "fault of the back-end' (plugins/openturns_backend.py: no option_bounds)")),
+         raises(ModelError, "max_iterations"), "openturns-form-iterations-negative"),
     case("openturns-form solver='Magic'", run(linear, "openturns-form", solver="Magic"),
          raises(ModelError, "'Magic'", "AbdoRackwitz"), "openturns-form-solver-unknown"),
     case("seed='abc'", run(linear, "mcs", seed="abc", max_samples=1000),
@@ -677,10 +636,7 @@ OPTIONS = [
          raises(CapabilityError, "'magic'", "design_point"), "require-unknown-capability"),
     case("require given as one string", lambda: analyze(linear(), "mcs",
                                                        require="design_point"),
-         raises(CapabilityError, "cannot provide 'design_point'"), "require-as-string",
-         bug("require='design_point' is iterated letter by letter: CapabilityError "
-             "\"unknown capability 'd'\", which does not name what was given "
-             "(framework/_api.py, analyze)")),
+         raises(CapabilityError, "cannot provide 'design_point'"), "require-as-string"),
     case("correlated inputs to a back-end without correlated_inputs",
          lambda: _no_correlation_backend().analyze(_correlated()),
          raises(CapabilityError, "'uncorrelated_test'", "correlated inputs"),
@@ -775,10 +731,7 @@ RESULTS = [
     case("an interval that misses p", lambda: record(ci=(0.2, 0.3)),
          raises(ResultError, "(0.2, 0.3)", "p = 0.1"), "record-interval-misses-p"),
     case("an interval reaching above 1", lambda: record(ci=(0.05, 1.2)),
-         raises(ResultError, "1.2"), "record-interval-above-one",
-         bug("ReliabilityResult(ci=(0.05, 1.2)) is accepted: _validate checks 0 <= lo <= hi "
-             "and lo <= p <= hi but not hi <= 1 (framework/_results.py); 'is' really returns "
-             "such intervals (0.80, 1.16) on a problem that fails at the mean")),
+         raises(ResultError, "1.2"), "record-interval-above-one"),
     case("a log probability above 0", lambda: record(failure_probability=0.0, beta=40,
                                                      log_probability=5.0),
          raises(ResultError, "log probability 5.0"), "record-log-p-positive"),
@@ -796,13 +749,9 @@ RESULTS = [
     case("from_json of an interval missing p", from_json(ci=[0.5, 0.6]),
          raises(ResultError, "(0.5, 0.6)"), "from-json-interval"),
     case("from_json of status 'weird'", from_json(status="weird"),
-         raises(ResultError, "'weird'"), "from-json-unknown-status",
-         bug("an unknown status raises a plain ValueError from __post_init__, not the "
-             "ResultError every other invalid record gets (framework/_results.py)")),
+         raises(ResultError, "'weird'"), "from-json-unknown-status"),
     case("from_json of a JSON list", lambda: ReliabilityResult.from_json("[1, 2]"),
-         raises(ResultError, "list"), "from-json-list",
-         bug("ReliabilityResult.from_json('[1, 2]') raises TypeError 'cannot convert "
-             "dictionary update sequence element #0 to a sequence' (from_dict: dict(d))")),
+         raises(ResultError, "list"), "from-json-list"),
     case("from_json without the answer's fields",
          lambda: ReliabilityResult.from_json('{"method": "x"}'),
          raises(TypeError, "failure_probability", "beta"), "from-json-missing-fields"),
@@ -845,11 +794,7 @@ RESULTS = [
          result(lambda r: (r.status == "converged" and "min_j g_j over its 2 components"
                            in _text(r)) or pytest.fail(_text(r))), "backend-scalar-min-noted"),
     case("a back-end class without __init__ (no options)", fake(answer(0.1), init=False),
-         result(lambda r: None), "backend-without-init",
-         bug("a Backend subclass without its own __init__ fails after its analysis with "
-             "AttributeError \"'Fake' object has no attribute 'args'\": get_options reads "
-             "object.__init__'s *args/**kwargs as options (framework/_backend.py, "
-             "Backend.get_options; repr() fails the same way)")),
+         result(lambda r: None), "backend-without-init"),
     case("a back-end returning a wrong p with a narrow interval",
          fake(lambda p: record(failure_probability=1e-9, beta=float(-special.ndtri(1e-9)),
                                ci=(0.0, 2e-9))),
@@ -949,22 +894,14 @@ ANSWERS = [
                            in _text(r)) or pytest.fail(repr(r))), "unstable-at-mean-mcs"),
     case("is (seed 2): positive feedback (p ~ 1)", run(unstable_at_mean, "is", seed=2),
          result(lambda r: (r.failure_probability >= 0.9 or r.status != "converged")
-                or pytest.fail(repr(r))), "unstable-at-mean-is",
-         bug("'is' on a problem failing at the mean returns p = 1.01 for seed 2 (the weighted "
-             "mean is not clipped to [0, 1]; its interval (0.79, 1.16) neither), so the "
-             "analysis fails with AnalysisError 'returned an invalid result: failure "
-             "probability 1.0099999999999998 is not in [0, 1]' (plugins/sampling.py, "
-             "ImportanceSampling._analyze)")),
+                or pytest.fail(repr(r))), "unstable-at-mean-is"),
     nonphysical("form"),
     nonphysical("sorm"),
     nonphysical("mcs"),
     nonphysical("is"),
     far("form"),
     far("sorm"),
-    far("is", bug("'is' at beta = 40 returns p = 0, beta = inf, not_converged with 'out of "
-                  "budget: coefficient of variation inf': its weights exp(-|u|^2 / 2 - log h) "
-                  "underflow beyond beta ~ 37.5 and it carries no log p, although it declares "
-                  "rare_events (plugins/sampling.py, ImportanceSampling._analyze)")),
+    far("is"),
     case("is: exact beta = 30 (p = 4.9e-198)", run(far_tail(30.0), "is"),
          right(float(special.log_ndtr(-30.0)), 1e-3, log=True), "far-tail-beta-30-is"),
     case("form: g = 1 everywhere (flat, never fails)",
@@ -1023,24 +960,13 @@ ANSWERS = [
     case("sorm: SDOF RMS displacement in units 1e-12 (the same problem)",
          run(lambda: scaled_sdof("rms_displacement", 1e-12), "sorm"),
          right_or_flagged(_sdof_unscaled("rms_displacement", "sorm"), 0.05),
-         "sdof-scale-1e-12-rms-sorm",
-         bug("SORM answers p = 0.102, converged, no message, where the same problem in "
-             "ordinary units gives 0.141 (MCS 0.140; its own check sample saw 146 failures "
-             "in 1000): the exact gradients are wrong because the difference step of "
-             "matrix_derivatives_x has an absolute floor, rel_step * max(|x|, 1e-3), so "
-             "m = 1.7e-11 is stepped by 1e-9 (framework/_sensitivities.py:81); the check "
-             "sample's 25 % tolerance lets the -28 % through")),
+         "sdof-scale-1e-12-rms-sorm"),
     case("sorm: 300 random parameters, linear g (p = Phi(-3))", run(lambda: many(300), "sorm"),
          right(PHI3, 1e-5), "300-random-parameters-sorm", pytest.mark.slow),
     case("form: 150 random parameters, the cost of the saddle check",
          run(lambda: many(150), "form"),
          result(lambda r: (r.method_evaluations < 10_000) or pytest.fail(
-             f"{r.method_evaluations} evaluations")), "150-random-parameters-form-cost",
-         bug("FORM on a black-box function of 150 variables spends 46,416 evaluations (1,415 "
-             "with saddle_check=False): the saddle check takes the full finite-difference "
-             "Hessian whenever the gradient is not exact, although the docstring promises "
-             "Lanczos (20-30 evaluations) above 100 variables (plugins/"
-             "restart_strategies.py:132)")),
+             f"{r.method_evaluations} evaluations")), "150-random-parameters-form-cost"),
     case("form: correlated inputs rho = 0.5, g = 5 - a - b", run(_correlated, "form"),
          right(float(special.ndtr(-5 / np.sqrt(3))), 1e-6), "correlated-form"),
     case("sorm: correlation 0.999999 (nearly singular)",
@@ -1079,34 +1005,19 @@ ANSWERS = [
          raises(AnalysisError, "no converged design point"), "noisy-g-form"),
     case("form: g = (3 - a) * 1e200 (values near the float range)",
          run(lambda: problem(lambda a, b: (3 - a + 0 * b) * 1e200, ["a", "b"]), "form"),
-         right(PHI3, 1e-6), "g-scale-1e200-form",
-         bug("FORM says 'zero gradient at the mean and one standard deviation out, not "
-             "searched' for g = (3 - a) * 1e200: the gradient's norm overflows to inf and "
-             "is taken for a flat function (plugins/search_strategies.py:142, "
-             "norms[j] == 0 or not finite)")),
+         # the squares of a gradient of 1e205 overflow inside the search: flagged, with the
+         # reason, not a misleading "zero gradient" (the norm at the mean is scaled)
+         right_or_flagged(PHI3, 1e-6, "non-finite gradient"), "g-scale-1e200-form"),
     case("sorm: failure outside an off-centre circle, g = 9 - a^2 - b^2 + 0.3 a",
          run(circle(0.3), "sorm"), right_or_flagged(circle_exact(0.3), 0.25),
-         "off-centre-circle-sorm",
-         bug("SORM answers p = 0.00505, converged, where the exact value is 0.01155 (-56 %): "
-             "one design point with 1 + beta kappa = 0.05, Hohenbichler and Tvedt refused, "
-             "Breitung 0.0097 and the paraboloid 0.0050, yet nothing lowers the status; "
-             "the check sample (14 failures in 1000 against 5 expected) is below its "
-             "significance (plugins/sorm_backend.py, framework/_sample_check.py)")),
+         "off-centre-circle-sorm"),
     case("form: the circle g = 9 - a^2 - b^2 with multiple_points='off'",
          run(circle(0.0), "form", multiple_points="off"),
-         right_or_flagged(circle_exact(0.0), 0.25, "SORM"), "circle-form-no-screen",
-         bug("AnalysisError \"the series system's direction is not finite (betas [3, 3, nan], "
-             "...); report this with the design points\": the curvature estimate feeds "
-             "Breitung's NaN index (1 + beta kappa <= 0) to series_system and the whole FORM "
-             "answer is lost (plugins/form_backend.py:347, curvature_estimate)")),
+         right_or_flagged(circle_exact(0.0), 0.25, "SORM"), "circle-form-no-screen"),
     case("form: the circle g = 9 - a^2 - b^2 (17 design points), under a 6 s deadline",
          lambda: compare(circle(0.0)(), [get_registry().create("form")], timeout_s=6.0)[0],
          lambda row: (row.status != "error") or pytest.fail(row.message),
-         "circle-form-hangs", (pytest.mark.slow, bug(
-             "FORM on g = 9 - a^2 - b^2 takes about 57 s on this machine for a 2-D problem: "
-             "the screen and saddle restarts find 17 design points of one circle and "
-             "series_system integrates a 17-dimensional multinormal of rank 2 with scipy "
-             "(framework/_system.py, _orthant/_union)"))),
+         "circle-form-hangs", (pytest.mark.slow)),
     case("mcs: domain k > 0 on k ~ N(1, 1); samples outside count as failures",
          run(_domain_problem, "mcs", max_samples=20_000),
          flagged("outside the physical domain", "give k a truncated normal", p=(0.3, 0.34)),
@@ -1211,22 +1122,12 @@ REGISTRY = [
     case("a third-party str option given a number", lambda: _Typed(mode=3),
          raises(ModelError, "mode=3", "str"), "backend-option-str"),
     case("a plugin hook that raises (run-time registration)", _raising_plugin,
-         raises(RobustrelError, "plugin exploded"), "plugin-hook-raises",
-         bug("register_plugin() of a plugin whose hook raises lets the bare RuntimeError "
-             "through, naming neither the plugin nor the hook; entry-point plugins get "
-             "'broken' instead (framework/registry.py, register_plugin)")),
+         raises(RobustrelError, "plugin exploded"), "plugin-hook-raises"),
     case("a plugin hook that registers a back-end and then raises", _half_registering_plugin,
          lambda names: ("half_test" not in names) or pytest.fail(str(names)),
-         "plugin-hook-half-registered",
-         bug("after a run-time plugin's hook raises, the back-end it had added stays "
-             "registered (register_plugin does not undo it as _load_one does for entry "
-             "points; framework/registry.py)")),
+         "plugin-hook-half-registered"),
     case("a back-end forwarding **options to its parent", lambda: repr(_Forwarding(n="x")),
-         raises(ModelError, "n='x'"), "backend-forwarding-options",
-         bug("a subclass whose __init__ takes **options: the parent's options are not "
-             "validated (n='x' accepted) and repr()/get_options() fail with AttributeError "
-             "\"'_Forwarding' object has no attribute 'options'\" (framework/_backend.py, "
-             "get_options and _options.validate_options read the outermost signature)")),
+         raises(ModelError, "n='x'"), "backend-forwarding-options"),
 ]
 
 
@@ -1252,20 +1153,12 @@ CLI = [
          cli_error("--timeout", "nan"), "cli-timeout-nan"),
     case("compare --timeout inf (no deadline)",
          cli(*SDOF_STABILITY, "--backends", "form", "--timeout", "inf"),
-         cli_rows_computed(), "cli-timeout-inf",
-         bug("--timeout inf passes the '> 0' check, then every back-end's row is an error "
-             "'OverflowError: cannot convert float infinity to integer' (Connection.poll(inf) "
-             "in framework/_isolation.py:119) and the exit status is 0")),
+         cli_rows_computed(), "cli-timeout-inf"),
     case("compare --option mcs.max_samples=-5",
          cli(*SDOF_STABILITY, "--backends", "mcs", "--option", "mcs.max_samples=-5"),
-         cli_error("max_samples"), "cli-option-negative-budget",
-         bug("a bad sampling budget is not refused before computing: the run prints an "
-             "error row 'ModelError: ... max_samples and batch_size must be >= 1' and exits 0 "
-             "(the option is checked only in _analyze)")),
+         cli_error("max_samples"), "cli-option-negative-budget"),
     case("compare --seed -1", cli(*SDOF_STABILITY, "--backends", "form", "--seed", "-1"),
-         cli_error("seed"), "cli-seed-negative",
-         bug("--seed -1 is not refused before computing: every row is an error 'seed must be "
-             "a non-negative integer' and the exit status is 0 (framework/cli.py, _compare)")),
+         cli_error("seed"), "cli-seed-negative"),
     case("compare --option form.max_iterations=null",
          cli(*SDOF_STABILITY, "--backends", "form", "--option", "form.max_iterations=null"),
          cli_error("'form'", "max_iterations=None", "int"), "cli-option-null"),
