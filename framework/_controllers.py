@@ -14,6 +14,7 @@ from typing import Any, NamedTuple
 import control
 import numpy as np
 
+from ._numbers import real_array
 from .errors import ModelError
 
 __all__ = ["Controller", "ControllerRealization", "LTIController", "StaticGain"]
@@ -26,18 +27,6 @@ class ControllerRealization(NamedTuple):
     B: np.ndarray  # (nk, ny)
     C: np.ndarray  # (r, nk)
     D: np.ndarray  # (r, ny)
-
-
-def _real_matrix(name: str, value: Any, what: str) -> np.ndarray:
-    """``value`` as a float array, or a :class:`ModelError` naming ``name``, the value and what
-    to give (``what``) when it is not numbers (text, complex values, ragged rows, None)."""
-    try:
-        arr = np.asarray(value)
-        if arr.dtype.kind not in "iuf":
-            raise TypeError(arr.dtype)
-        return np.asarray(arr, dtype=float)
-    except (TypeError, ValueError):
-        raise ModelError(f"{name} must be {what}; got {value!r}") from None
 
 
 def _check_sign(feedback: str) -> float:
@@ -93,7 +82,7 @@ class StaticGain(Controller):
 
     def __init__(self, gain: Any, sensors: Sequence[str], *, feedback: str = "negative") -> None:
         self.sensors = _check_sensors(sensors)
-        K = _real_matrix("gain", gain, "finite numbers, one column per sensor, e.g. "
+        K = real_array("gain", gain, "finite numbers, one column per sensor, e.g. "
                          "[[31.6, 5.2]] for sensors ('x', 'v')")
         if K.ndim > 2:
             raise ModelError(f"gain has shape {K.shape}; give an (r, ny) or (ny,) array")
@@ -174,7 +163,7 @@ class LTIController(Controller):
             )
         self.feedback = feedback
         sign = _check_sign(feedback)
-        A, B, C, D = (_real_matrix(f"the controller's {m} matrix", getattr(ss, m),
+        A, B, C, D = (real_array(f"the controller's {m} matrix", getattr(ss, m),
                                    "real numbers (a system with complex coefficients is not a "
                                    "physical controller)") for m in "ABCD")
         self._real = ControllerRealization(A, B, sign * C, sign * D)
@@ -186,8 +175,8 @@ class LTIController(Controller):
     ) -> LTIController:
         """Single-output controller ``u = -sum_i n_i(s)/d(s) y_i`` from polynomial coefficients."""
         what = "a sequence of real coefficients, highest power first, e.g. [1.0, 2.0, 3.0]"
-        nums = [[_real_matrix("numerator", n, what).ravel().tolist() for n in numerators]]
-        den = _real_matrix("denominator", denominator, what).ravel().tolist()
+        nums = [[real_array("numerator", n, what).ravel().tolist() for n in numerators]]
+        den = real_array("denominator", denominator, what).ravel().tolist()
         dens = [[den for _ in numerators]]
         return cls(control.tf(nums, dens), sensors, feedback=feedback)
 

@@ -18,6 +18,7 @@ from scipy import stats
 from scipy.optimize import brentq
 
 from ._distributions import _Deterministic, _norm_parts, _x_to_z, _z_to_x
+from ._numbers import real_array
 from .errors import ModelError
 
 __all__ = ["Parameter", "ParameterSpace"]
@@ -88,14 +89,7 @@ def _correlation_matrix(correlation: Any, names: Sequence[str]) -> np.ndarray:
     n = len(names)
     fix = (f"give a ({n}, {n}) matrix of numbers, one row and column per random parameter "
            f"{tuple(names)} in order, e.g. numpy.eye({n}) for independent ones")
-    try:
-        arr = np.asarray(correlation)
-        if arr.dtype.kind not in "iuf":
-            raise TypeError(arr.dtype)
-        R = np.array(arr, dtype=float)
-    except (TypeError, ValueError):
-        raise ModelError(f"correlation is {correlation!r} ({type(correlation).__name__}), not a "
-                         f"matrix of real numbers; {fix}") from None
+    R = np.array(real_array("correlation", correlation, f"a matrix of real numbers; {fix}"))
     if R.shape != (n, n):
         raise ModelError(f"correlation has shape {R.shape}; it must be ({n}, {n}), one row per "
                          f"random parameter {tuple(names)}")

@@ -15,6 +15,7 @@ import numpy as np
 from ._blocks import map_chunks
 from ._closed_loop import ClosedLoop, ClosedLoopBatch
 from ._lyapunov import output_variance_batch, solve_lyapunov_batch
+from ._numbers import real_array
 from .errors import ModelError
 
 __all__ = ["check_spectral_density", "rms", "stationary_covariance"]
@@ -34,14 +35,7 @@ def spectral_density_values(S: Any) -> np.ndarray:
     S : float or (l, l) array_like
         The two-sided spectral density of the excitation.
     """
-    try:
-        arr = np.asarray(S)
-        if arr.dtype.kind not in "iuf":
-            raise TypeError(arr.dtype)
-        arr = np.asarray(arr, dtype=float)
-    except (TypeError, ValueError):
-        raise ModelError(f"spectral_density must be numbers, got {S!r}; "
-                         f"{_SPECTRAL_DENSITY}") from None
+    arr = real_array("spectral_density", S, f"numbers; {_SPECTRAL_DENSITY}")
     if arr.ndim > 2 or (arr.ndim == 2 and arr.shape[0] != arr.shape[1]) or arr.ndim == 1:
         raise ModelError(f"spectral_density has shape {arr.shape}; {_SPECTRAL_DENSITY}")
     if not np.all(np.isfinite(arr)):
