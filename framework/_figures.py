@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from ._atomic import atomic_save
 from ._closed_loop import ClosedLoop
 from ._parameters import ParameterSpace
 from ._response import rms
@@ -54,6 +55,6 @@ def plot_cdfs(samples: Mapping[str, np.ndarray], path: str | Path, *, xlabel: st
     ax.legend()
     ax.set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    atomic_save(path, lambda fh: fig.savefig(fh, format="png", dpi=120))
     plt.close(fig)
     return path
