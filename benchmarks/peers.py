@@ -114,12 +114,14 @@ def run_one(limit_state: str, controller: str, backend: str, seed: int,
         wall = time.perf_counter() - t0
         part = exc.result
         beta = float(part.beta) if part is not None and np.isfinite(part.beta) else None
-        n = int(part.n_evaluations) if part is not None else problem.n_evaluations
+        n = int(part.method_evaluations) if part is not None else problem.n_evaluations
         status = f"failed: {str(exc)[:80]}"
     else:
         wall = time.perf_counter() - t0
         beta = float(result.beta) if np.isfinite(result.beta) else None
-        n, status = int(result.n_evaluations), result.status
+        # the method's own evaluations: both tools get the same checks (their count is apart,
+        # in diagnostics["checks"])
+        n, status = int(result.method_evaluations), result.status
         if result.design_points and method in ("form", "sorm"):
             # most probable first; its own probability (SORM or FORM)
             point = float(-stats.norm.ppf(result.design_points[0].probability))
@@ -154,7 +156,7 @@ def rare_event(seed: int, target_cov: float = 0.1) -> dict[str, Any]:
     return {"case": "3dof stability/state_feedback_g200", "tool": "robustrel", "method": "is",
             "target_cov": target_cov, "failure_probability": float(res.failure_probability),
             "beta": float(res.beta), "cov": float(d.get("cov", float("nan"))),
-            "n_evaluations": int(res.n_evaluations),
+            "n_evaluations": int(res.method_evaluations),
             "design_point_evaluations": int(d.get("design_point_evaluations", 0)),
             "n_samples": int(d.get("n_samples", 0)), "wall_s": round(wall, 4),
             "status": res.status,
