@@ -30,6 +30,7 @@ from ._limit_states import (
     LimitState,
     LimitStateEvaluator,
 )
+from ._linear_structures import Affine, LinearStructure, ModalDamping, RayleighDamping
 from ._parameters import Parameter, ParameterSpace
 from ._problem import ReliabilityProblem
 from ._response import rms
@@ -49,6 +50,7 @@ from .errors import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "Affine",
     "AnalysisError",
     "BackendNotFoundError",
     "CapabilityError",
@@ -62,11 +64,14 @@ __all__ = [
     "LTIController",
     "LimitState",
     "LimitStateEvaluator",
+    "LinearStructure",
+    "ModalDamping",
     "ModelError",
     "Parameter",
     "ParameterSpace",
     "RMSControl",
     "RMSResponse",
+    "RayleighDamping",
     "ReliabilityProblem",
     "ReliabilityResult",
     "ResultError",
