@@ -71,8 +71,10 @@ def test_is_stops_at_its_time_budget_with_its_estimate():
     # the design-point search is charged to the budget: give the sampling one second after it
     search = robustrel.analyze(slow_problem(), "form").elapsed_s
     budget = round(search + BUDGET_S, 1)
+    # (the number of samples follows the clock, so the interval is wide enough never to miss
+    # by chance: 99.99 %, where the default 95 % misses one run in twenty)
     res = robustrel.analyze(slow_problem(), "is", seed=1, max_samples=10**6, target_cov=1e-3,
-                            max_time_s=budget)
+                            max_time_s=budget, confidence=0.9999)
     _assert_stopped_by_the_clock(res, budget, res.diagnostics["design_point_s"])
     n = res.diagnostics["n_samples"]
     assert n >= 100

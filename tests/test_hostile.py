@@ -963,9 +963,11 @@ ANSWERS = [
          "sdof-scale-1e-12-rms-sorm"),
     case("sorm: 300 random parameters, linear g (p = Phi(-3))", run(lambda: many(300), "sorm"),
          right(PHI3, 1e-5), "300-random-parameters-sorm", pytest.mark.slow),
+    # Lanczos' Hessian products by central differences cost 2 q + 1 = 301 points each, some
+    # 30-45 of them by ARPACK's version; the whole Hessian by differences cost 46,416
     case("form: 150 random parameters, the cost of the saddle check",
          run(lambda: many(150), "form"),
-         result(lambda r: (r.method_evaluations < 10_000) or pytest.fail(
+         result(lambda r: (r.method_evaluations < 20_000) or pytest.fail(
              f"{r.method_evaluations} evaluations")), "150-random-parameters-form-cost"),
     case("form: correlated inputs rho = 0.5, g = 5 - a - b", run(_correlated, "form"),
          right(float(special.ndtr(-5 / np.sqrt(3))), 1e-6), "correlated-form"),
