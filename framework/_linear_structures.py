@@ -155,10 +155,11 @@ class ModalDamping:
 MatrixSpec = Affine | Callable[[Batch], np.ndarray]
 
 
-def _as_spec(name: str, value: Any) -> MatrixSpec:
-    if isinstance(value, Affine) or callable(value):
+def _as_spec(value: Any) -> MatrixSpec | None:
+    """An Affine or a callable as it is, a constant matrix as an Affine, None as None."""
+    if value is None or isinstance(value, Affine) or callable(value):
         return value
-    return Affine(constant=value) if value is not None else None  # type: ignore[return-value]
+    return Affine(constant=value)
 
 
 class LinearStructure(Structure):
@@ -199,11 +200,11 @@ class LinearStructure(Structure):
                  excitation: Any = None, ground: Any = None, parameters: Sequence[str] = (),
                  n_dof: int | None = None, n_actuators: int | None = None,
                  domains: Mapping[str, Domain] | None = None) -> None:
-        self.mass, self.stiffness = _as_spec("mass", mass), _as_spec("stiffness", stiffness)
-        self.actuators = _as_spec("actuators", actuators)
+        self.mass, self.stiffness = _as_spec(mass), _as_spec(stiffness)
+        self.actuators = _as_spec(actuators)
         self.damping = (damping if isinstance(damping, RayleighDamping | ModalDamping)
-                        else _as_spec("damping", damping))
-        self.excitation = _as_spec("excitation", excitation)
+                        else _as_spec(damping))
+        self.excitation = _as_spec(excitation)
         n = self.mass.shape[0] if isinstance(self.mass, Affine) else n_dof
         if n is None:
             raise ModelError("a callable mass needs n_dof, the number of degrees of freedom")

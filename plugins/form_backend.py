@@ -32,6 +32,7 @@ from .design_point_search import search_design_points
 from .ihlrf import Search, SearchOptions, find_design_point
 from .restart_strategies import same_point
 from .search_context import SearchContext, StrategyOptions
+from .search_strategies import same_at_mean
 
 __all__ = ["FORMBackend", "FORMOutcome", "FORMPoint"]
 
@@ -377,8 +378,7 @@ def _search_failing_at_mean(ctx: SearchContext) -> None:
     q = ctx.problem.n_random
     for j in np.flatnonzero(ctx.g0 <= 0):
         j = int(j)
-        same = [i for i in done if abs(ctx.g0[i] - ctx.g0[j]) <= 1e-10 * max(1.0, abs(ctx.g0[j]))
-                and np.allclose(ctx.J0[i], ctx.J0[j], rtol=1e-8, atol=1e-12)]
+        same = any(same_at_mean(ctx.g0, ctx.J0, i, j) for i in done)
         if j in done or same or not np.any(ctx.J0[j]):
             continue
         s = find_design_point(ctx.problem, j, np.zeros(q), float(ctx.g0[j]), ctx.J0[j],

@@ -21,7 +21,12 @@ from .ihlrf import Search, SearchOptions, find_design_point
 from .search_context import SearchContext
 from .stopping_rules import checks
 
-__all__ = ["PilotPoint", "component_searches", "pilot_search"]
+__all__ = [
+    "PilotPoint",
+    "component_searches",
+    "pilot_search",
+    "same_at_mean",
+]
 
 #: A search's start: the point, the component's value and gradient there.
 Start = tuple[np.ndarray, float, np.ndarray]
@@ -106,13 +111,26 @@ def pilot_search(problem: ReliabilityProblem, g0: np.ndarray, J0: np.ndarray,
     return PilotPoint(u, False, False, max_iterations, (f"reached {max_iterations} steps",))
 
 
+def same_at_mean(g0: np.ndarray, J0: np.ndarray, i: int, j: int) -> bool:
+    """Whether components ``i`` and ``j`` have the same value and gradient at the mean (one
+    component written twice: it is searched once).
+
+    Parameters
+    ----------
+    g0, J0 : (m,) and (m, q) arrays
+        The components' values and u-space Jacobian at the mean.
+    i, j : int
+        The components compared.
+    """
+    return bool(abs(g0[j] - g0[i]) <= 1e-10 * max(1.0, abs(g0[i]))
+                and np.allclose(J0[j], J0[i], rtol=1e-6, atol=1e-12))
+
+
 def _distinct(g0: np.ndarray, J0: np.ndarray) -> list[int]:
     """Indices of components that differ from every earlier one at the mean."""
     keep: list[int] = []
     for j in range(len(g0)):
-        same = any(abs(g0[j] - g0[i]) <= 1e-10 * max(1.0, abs(g0[i]))
-                   and np.allclose(J0[j], J0[i], rtol=1e-6, atol=1e-12) for i in keep)
-        if not same:
+        if not any(same_at_mean(g0, J0, i, j) for i in keep):
             keep.append(j)
     return keep
 
