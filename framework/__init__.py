@@ -15,6 +15,7 @@ from ._api import analyze, backends
 from ._closed_loop import ClosedLoop
 from ._controllers import Controller, LTIController, StaticGain
 from ._delay import Delay
+from ._devices import ActiveBrace, ActiveMassDriver, ActiveTendon, Device
 from ._distributions import (
     deterministic,
     lognormal,
@@ -36,8 +37,9 @@ from ._problem import ReliabilityProblem
 from ._response import rms
 from ._results import DesignPoint, ReliabilityResult
 from ._rms_limit_states import RMSControl, RMSResponse
+from ._shear_building import ShearBuilding
 from ._stability import Stability
-from ._structures import ShearBuilding, Structure
+from ._structures import Structure
 from .errors import (
     AnalysisError,
     BackendNotFoundError,
@@ -50,6 +52,9 @@ from .errors import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "ActiveBrace",
+    "ActiveMassDriver",
+    "ActiveTendon",
     "Affine",
     "AnalysisError",
     "BackendNotFoundError",
@@ -58,6 +63,7 @@ __all__ = [
     "Controller",
     "Delay",
     "DesignPoint",
+    "Device",
     "Domain",
     "EvaluationCounter",
     "FunctionLimitState",

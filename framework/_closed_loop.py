@@ -21,8 +21,25 @@ from .errors import ModelError
 
 __all__ = ["ClosedLoop", "ClosedLoopBatch"]
 
-#: Names of the control signals a closed loop can report besides the structure's responses.
+#: Names of the control signals of a one-actuator loop besides the structure's responses
+#: (with r actuators: ``u1 .. ur`` and ``u_command1 .. u_commandr``).
 CONTROL_OUTPUTS = ("u", "u_command")
+
+
+def control_outputs(r: int) -> dict[str, tuple[str, int]]:
+    """The control signals of a loop of ``r`` actuators: name -> (``"U"`` for the actuator
+    position after the delay or ``"Uc"`` for the command before it, channel).
+
+    Parameters
+    ----------
+    r : int
+        Actuator channels.
+    """
+    if r == 1:
+        return {"u": ("U", 0), "u_command": ("Uc", 0)}
+    out = {f"u{j + 1}": ("U", j) for j in range(r)}
+    out.update({f"u_command{j + 1}": ("Uc", j) for j in range(r)})
+    return out
 
 
 @dataclass(frozen=True)
@@ -47,7 +64,8 @@ class ClosedLoopBatch:
     def output_map(self, names: Sequence[str]) -> np.ndarray:
         """Rows ``C_cl`` (N, len(names), n_cl) giving the named responses from the state."""
         rows = []
-        plant_names = [n for n in names if n not in CONTROL_OUTPUTS]
+        signals = control_outputs(self.U.shape[1])
+        plant_names = [n for n in names if n not in signals]
         if plant_names:
             Co, Do = self.loop.structure.outputs(self.params, plant_names)
             n = self.loop.structure.n_states
@@ -58,10 +76,9 @@ class ClosedLoopBatch:
                 return full
             plant_rows = dict(zip(plant_names, np.swapaxes(full, 0, 1), strict=True))
         for nm in names:
-            if nm == "u":
-                rows.append(self.U[:, 0])
-            elif nm == "u_command":
-                rows.append(self.Uc[:, 0])
+            if nm in signals:
+                which, j = signals[nm]
+                rows.append(getattr(self, which)[:, j])
             else:
                 rows.append(plant_rows[nm])
         return np.stack(rows, axis=1)
@@ -93,7 +110,14 @@ class ClosedLoop:
     controller : Controller
         Its sensors must be responses of the structure.
     delay : Delay, optional
-        Pade model of the loop delay between controller and actuator; None for no delay.
+        Pade model of the loop delay between controller and actuators (one Pade block per
+        actuator channel); None for no delay.
+
+    Notes
+    -----
+    Any number of actuators and sensors: the controller maps the sensors' responses to one
+    command per actuator of the structure.  The control signals are ``u`` and ``u_command``
+    with one actuator, ``u1 .. ur`` and ``u_command1 .. u_commandr`` with r.
     """
 
     def __init__(self, structure: Structure, controller: Controller,
@@ -106,18 +130,18 @@ class ClosedLoop:
                 f"controller has {real.D.shape[0]} outputs but the structure has "
                 f"{structure.n_inputs} actuator inputs"
             )
-        if delay is not None and structure.n_inputs != 1:
-            raise ModelError("a loop Delay is modelled for one actuator; give delay=None or one "
-                             "actuator")
+        r = structure.n_inputs
+        if delay is not None:
+            delay.channel_names(r)  # one delay or one per channel
         self._structure, self._controller, self._delay = structure, controller, delay
         self._real = real
         # the delay's feedthrough is the same for every delay: Dq Dk and Dq Ck once
-        Dq = delay.feedthrough if delay is not None else np.eye(structure.n_inputs)
+        Dq = delay.feedthrough(r) if delay is not None else np.eye(r)
         self._delayed_gains = (Dq @ real.D, Dq @ real.C)
         # fixed with the parts (read on every evaluation)
-        extra = (delay.parameter,) if delay is not None else ()
-        self._parameter_names = (*structure.parameter_names, *extra)
-        self._n_states = (structure.n_states + (delay.n_states if delay is not None else 0)
+        extra = delay.parameters if delay is not None else ()
+        self._parameter_names = tuple(dict.fromkeys((*structure.parameter_names, *extra)))
+        self._n_states = (structure.n_states + (r * delay.order if delay is not None else 0)
                           + real.A.shape[0])
 
     def __repr__(self) -> str:
@@ -151,7 +175,7 @@ class ClosedLoop:
     @property
     def output_names(self) -> tuple[str, ...]:
         """Responses whose RMS can be asked for."""
-        return (*self.structure.output_names, *CONTROL_OUTPUTS)
+        return (*self.structure.output_names, *control_outputs(self.structure.n_inputs))
 
     def check_outputs(self, names: Sequence[str]) -> None:
         """Raise a :class:`ModelError` naming any unknown response.
@@ -172,7 +196,7 @@ class ClosedLoop:
         of a zero delay does not exist: a loop without delay has ``delay=None``)."""
         out = dict(self.structure.domains)
         if self.delay is not None:
-            out[self.delay.parameter] = positive("delay")
+            out.update({name: positive("delay") for name in self.delay.parameters})
         return out
 
     def physical(self, p: Mapping[str, np.ndarray]) -> tuple[np.ndarray, list[str]]:
@@ -200,9 +224,7 @@ class ClosedLoop:
         Ak, Bk, Ck, Dk = self._real
         nk = Ak.shape[0]
         if self.delay is not None:
-            if self.delay.parameter not in p:
-                raise ModelError(f"the delay needs parameter {self.delay.parameter!r}")
-            d = self.delay.realize(p[self.delay.parameter])
+            d = self.delay.realize(p, r)
             Aq, Bq, Cq = d.A, d.B, d.C  # (its feedthrough is in _delayed_gains)
         else:
             Aq, Bq, Cq = np.zeros((N, 0, 0)), np.zeros((N, 0, r)), np.zeros((r, 0))

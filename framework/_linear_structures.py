@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ._blocks import stack_columns
+from ._devices import Device
 from ._domains import Domain
 from ._numbers import real_array
 from ._structures import Batch, PlantBatch, Structure
@@ -170,8 +171,8 @@ class LinearStructure(Structure):
     mass, stiffness : Affine, callable or array_like
         ``M`` and ``K`` (n, n): an :class:`Affine` in named parameters, a constant matrix, or a
         callable of the batch returning (N, n, n).
-    actuators : Affine, callable or array_like
-        ``B_u`` (n, r): how the r actuator inputs load the degrees of freedom.
+    actuators : Affine, callable or array_like, optional
+        ``B_u`` (n, r) of r force actuators: how their inputs load the degrees of freedom.
     damping : Affine, callable, array_like, RayleighDamping or ModalDamping, optional
         ``C``; none by default.
     excitation : Affine, callable or array_like, optional
@@ -180,26 +181,37 @@ class LinearStructure(Structure):
         to the ground).
     ground : array_like, optional
         The influence vector ``r`` (n,) of a ground acceleration (ones by default).
+    devices : sequence of Device, optional
+        Control devices (:class:`~robustrel.ActiveTendon`, :class:`~robustrel.ActiveMassDriver`,
+        :class:`~robustrel.ActiveBrace`), each one more actuator channel after those of
+        ``actuators``; a device's own degrees of freedom come after the structure's (a mass
+        driver's moves with the ground under a ground acceleration).
     parameters : sequence of str
-        The parameters the callables read (an :class:`Affine` names its own).
+        The parameters the callables read (an :class:`Affine` names its own), first in
+        :attr:`parameter_names`.
     n_dof, n_actuators : int, optional
         Sizes, needed only when the mass or the actuators are callables.
     domains : mapping name -> Domain, optional
-        Physical domains of the parameters (masses > 0, ...).
+        Physical domains of the parameters (masses > 0, ...); the devices add theirs.
+    dof_labels : sequence of str, optional
+        A name for each of the structure's degrees of freedom (``"1"``, ``"2"``, ... by
+        default), used in mode shapes.
 
     Notes
     -----
     Responses by name: ``x{i}``, ``v{i}`` (displacement and velocity of degree of freedom
     ``i``, from 1, relative to the ground), ``d{i}`` (``x{i} - x{i-1}``, the drift of story
-    ``i`` when the degrees of freedom are floors, ``d1 = x1``) and, under a ground acceleration,
-    ``a{i}`` (absolute acceleration); a single degree of freedom also answers to ``x``, ``v``,
+    ``i`` when the degrees of freedom are floors, ``d1 = x1``), under a ground acceleration
+    ``a{i}`` (absolute acceleration), and for actuator ``j`` (from 1) its force ``f{j}`` and,
+    for a device, its stroke ``s{j}``; a single degree of freedom also answers to ``x``, ``v``,
     ``d`` and ``a``.
     """
 
-    def __init__(self, mass: Any, stiffness: Any, actuators: Any, *, damping: Any = None,
-                 excitation: Any = None, ground: Any = None, parameters: Sequence[str] = (),
-                 n_dof: int | None = None, n_actuators: int | None = None,
-                 domains: Mapping[str, Domain] | None = None) -> None:
+    def __init__(self, mass: Any, stiffness: Any, actuators: Any = None, *, damping: Any = None,
+                 excitation: Any = None, ground: Any = None, devices: Sequence[Device] = (),
+                 parameters: Sequence[str] = (), n_dof: int | None = None,
+                 n_actuators: int | None = None, domains: Mapping[str, Domain] | None = None,
+                 dof_labels: Sequence[str] | None = None) -> None:
         self.mass, self.stiffness = _as_spec(mass), _as_spec(stiffness)
         self.actuators = _as_spec(actuators)
         self.damping = (damping if isinstance(damping, RayleighDamping | ModalDamping)
@@ -209,28 +221,41 @@ class LinearStructure(Structure):
         if n is None:
             raise ModelError("a callable mass needs n_dof, the number of degrees of freedom")
         self.n_dof = int(n)
-        r = self.actuators.shape[1] if isinstance(self.actuators, Affine) else n_actuators
-        self._n_inputs = int(r if r is not None else 1)
+        self.devices = _checked_devices(devices, self.n_dof)
+        r = (0 if self.actuators is None else self.actuators.shape[1]
+             if isinstance(self.actuators, Affine) else n_actuators)
+        if r is None:
+            raise ModelError("callable actuators need n_actuators, the number of inputs")
+        self._n_forces = int(r)
+        self._n_inputs = self._n_forces + len(self.devices)
+        if self._n_inputs == 0:
+            raise ModelError("a LinearStructure needs actuators (a matrix B_u) or devices")
+        self._own = _own_dofs(self.devices, self.n_dof)
+        self.n_total_dof = self.n_dof + sum(d.extra_dofs for d in self.devices)
         if excitation is not None and ground is not None:
             raise ModelError("give excitation (a force input) or ground (an influence vector), "
                              "not both")
-        self.ground = (None if excitation is not None else
-                       np.ones(self.n_dof) if ground is None else
-                       real_array("ground", ground, f"a vector of {self.n_dof} numbers").ravel())
-        if self.ground is not None and self.ground.shape != (self.n_dof,):
-            raise ModelError(f"ground must have {self.n_dof} entries, got {self.ground.shape}")
+        self.ground = None if excitation is not None else _ground(ground, self.n_dof,
+                                                                  self.n_total_dof)
         names = [*parameters]
-        for spec in (self.mass, self.stiffness, self.actuators, self.damping, self.excitation):
+        for spec in (self.mass, self.stiffness, self.actuators, self.damping, self.excitation,
+                     *self.devices):
             names += list(getattr(spec, "parameter_names", ()))
         self._parameter_names = tuple(dict.fromkeys(names))
-        self._domains = dict(domains or {})
-        kinds = "xvd" + ("a" if self.ground is not None else "")
-        self._outputs = tuple(f"{k}{i + 1}" for k in kinds for i in range(self.n_dof))
-        if self.n_dof == 1:  # a single degree of freedom answers to x, v, d, a as well
-            self._outputs += tuple(kinds)
+        self._domains = {k: v for d in self.devices for k, v in d.domains.items()}
+        self._domains.update(domains or {})
+        labels = (tuple(str(i + 1) for i in range(self.n_dof)) if dof_labels is None
+                  else tuple(str(v) for v in dof_labels))
+        if len(labels) != self.n_dof:
+            raise ModelError(f"dof_labels has {len(labels)} names for {self.n_dof} degrees of "
+                             "freedom")
+        self.dof_labels = labels + tuple(lb for d in self.devices for lb in d.extra_labels)
+        self._outputs = _output_names(self.n_total_dof, self.ground is not None,
+                                      self._n_forces, len(self.devices))
 
     def __repr__(self) -> str:
-        return f"LinearStructure(n_dof={self.n_dof}, n_actuators={self._n_inputs})"
+        devices = f", devices={list(self.devices)}" if self.devices else ""
+        return f"LinearStructure(n_dof={self.n_dof}, n_actuators={self._n_inputs}{devices})"
 
     @property
     def parameter_names(self) -> tuple[str, ...]:
@@ -238,7 +263,7 @@ class LinearStructure(Structure):
 
     @property
     def n_states(self) -> int:
-        return 2 * self.n_dof
+        return 2 * self.n_total_dof
 
     @property
     def n_inputs(self) -> int:
@@ -252,42 +277,65 @@ class LinearStructure(Structure):
     def domains(self) -> dict[str, Domain]:
         return dict(self._domains)
 
-    def _second_order(self, p: Batch) -> tuple[np.ndarray, ...]:
-        """M, C, K, B_u, E (or None for a ground acceleration) of a batch."""
-        M, K = self.mass(p), self.stiffness(p)
-        N, n = M.shape[0], self.n_dof
+    @property
+    def mode_shape_states(self) -> dict[str, int]:
+        """Each degree of freedom's label and the index of its displacement in the state."""
+        return {lb: i for i, lb in enumerate(self.dof_labels)}
+
+    def second_order(self, p: Batch) -> tuple[np.ndarray, ...]:
+        """``M, C, K`` (N, n, n) and ``B_u`` (N, n, r) of a batch, the devices' degrees of
+        freedom and terms included, and ``E`` (N, n, l), or None under a ground acceleration.
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
+        M0, K0 = self.mass(p), self.stiffness(p)
+        N, n, nt = M0.shape[0], self.n_dof, self.n_total_dof
         if self.damping is None:
-            C = np.zeros_like(M)
+            C0 = np.zeros_like(M0)
         elif isinstance(self.damping, RayleighDamping | ModalDamping):
-            C = self.damping.matrix(p, M, K)
+            C0 = self.damping.matrix(p, M0, K0)
         else:
-            C = self.damping(p)
-        Bu = np.broadcast_to(self.actuators(p), (N, n, self._n_inputs))
-        E = None if self.excitation is None else self.excitation(p)
-        return M, np.broadcast_to(C, M.shape), np.broadcast_to(K, M.shape), Bu, E
+            C0 = self.damping(p)
+        M, C, K = (np.zeros((N, nt, nt)) for _ in range(3))
+        M[:, :n, :n], C[:, :n, :n], K[:, :n, :n] = M0, C0, K0
+        Bu = np.zeros((N, nt, self._n_inputs))
+        if self.actuators is not None:
+            Bu[:, :n, :self._n_forces] = self.actuators(p)
+        for j, (device, own) in enumerate(zip(self.devices, self._own, strict=True)):
+            device.add_terms(p, M, C, K, own)
+            Bu[:, :, self._n_forces + j] = device.input_column(p, N, nt, own)
+        E = None
+        if self.excitation is not None:
+            E0 = self.excitation(p)
+            E = np.zeros((E0.shape[0], nt, E0.shape[2]))
+            E[:, :n] = E0
+        return M, C, K, Bu, E
 
     def matrices(self, p: Batch) -> PlantBatch:
-        M, C, K, Bu, E = self._second_order(p)
-        N, n = M.shape[0], self.n_dof
+        M, C, K, Bu, E = self.second_order(p)
+        N, n, r = M.shape[0], self.n_total_dof, self._n_inputs
         sol = np.linalg.solve(M, np.concatenate([K, C, Bu] + ([E] if E is not None else []),
                                                 axis=2))
         A = np.zeros((N, 2 * n, 2 * n))
         A[:, :n, n:] = np.eye(n)
         A[:, n:, :n] = -sol[:, :, :n]
         A[:, n:, n:] = -sol[:, :, n:2 * n]
-        B = np.zeros((N, 2 * n, self._n_inputs))
-        B[:, n:, :] = sol[:, :, 2 * n:2 * n + self._n_inputs]
+        B = np.zeros((N, 2 * n, r))
+        B[:, n:, :] = sol[:, :, 2 * n:2 * n + r]
         if E is None:  # M^-1 (-M r) = -r, exactly
             Ez = np.zeros((N, 2 * n, 1))
             Ez[:, n:, 0] = -self.ground
         else:
             Ez = np.zeros((N, 2 * n, E.shape[2]))
-            Ez[:, n:, :] = sol[:, :, 2 * n + self._n_inputs:]
+            Ez[:, n:, :] = sol[:, :, 2 * n + r:]
         return PlantBatch(A, B, Ez)
 
     def outputs(self, p: Batch, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
         self.check_outputs(names)
-        n = self.n_dof
+        n = self.n_total_dof
         N = max(np.size(v) for v in p.values()) if p else 1
         C = np.zeros((N, len(names), 2 * n))
         D = np.zeros((N, len(names), self._n_inputs))
@@ -302,7 +350,55 @@ class LinearStructure(Structure):
                 C[:, row, i] = 1.0
                 if i > 0:
                     C[:, row, i - 1] = -1.0
-            else:  # absolute = relative acceleration + r_i xg'' (the w terms cancel)
+            elif nm[0] == "a":  # absolute = relative acceleration + r_i xg'' (the w terms cancel)
                 C[:, row, :] = plant.A[:, n + i, :]
                 D[:, row, :] = plant.B[:, n + i, :]
+            elif i < self._n_forces:  # a force actuator: f{j} = u_j
+                D[:, row, i] = 1.0
+            else:  # a device's force or stroke
+                k = i - self._n_forces
+                device, own = self.devices[k], self._own[k]
+                rows = (device.force if nm[0] == "f" else device.stroke)(p, N, n, own)
+                C[:, row, :n], C[:, row, n:], D[:, row, i] = rows.cq, rows.cv, rows.d
         return C, D
+
+
+def _checked_devices(devices: Sequence[Device], n_dof: int) -> tuple[Device, ...]:
+    """The devices as a tuple, each a Device acting on the structure's degrees of freedom."""
+    if isinstance(devices, Device):
+        devices = (devices,)
+    out = tuple(devices)
+    for d in out:
+        if not isinstance(d, Device):
+            raise ModelError(f"devices must be Device objects (ActiveTendon, ActiveMassDriver, "
+                             f"ActiveBrace), got {d!r} ({type(d).__name__})")
+        d.check(n_dof)
+    return out
+
+
+def _own_dofs(devices: Sequence[Device], n_dof: int) -> tuple[tuple[int, ...], ...]:
+    """The indices (from 0) of each device's own degrees of freedom, after the structure's."""
+    out, nxt = [], n_dof
+    for d in devices:
+        out.append(tuple(range(nxt, nxt + d.extra_dofs)))
+        nxt += d.extra_dofs
+    return tuple(out)
+
+
+def _ground(ground: Any, n_dof: int, n_total: int) -> np.ndarray:
+    """The influence vector of a ground acceleration over every degree of freedom (a device's
+    own move with the ground)."""
+    r = (np.ones(n_dof) if ground is None
+         else real_array("ground", ground, f"a vector of {n_dof} numbers").ravel())
+    if r.shape != (n_dof,):
+        raise ModelError(f"ground must have {n_dof} entries, got {r.shape}")
+    return np.concatenate([r, np.ones(n_total - n_dof)])
+
+
+def _output_names(n: int, ground: bool, n_forces: int, n_devices: int) -> tuple[str, ...]:
+    kinds = "xvd" + ("a" if ground else "")
+    out = tuple(f"{k}{i + 1}" for k in kinds for i in range(n))
+    if n == 1:  # a single degree of freedom answers to x, v, d, a as well
+        out += tuple(kinds)
+    out += tuple(f"f{j + 1}" for j in range(n_forces + n_devices))
+    return out + tuple(f"s{n_forces + j + 1}" for j in range(n_devices))

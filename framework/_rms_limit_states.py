@@ -231,7 +231,8 @@ class RMSControl(RMSResponse):
     spectral_density : float or (l, l) array
         Two-sided spectral density S of the excitation.
     signal : str
-        ``"u"`` (actuator position after the delay) or ``"u_command"`` (before it).
+        ``"u"`` (actuator position after the delay) or ``"u_command"`` (before it); with
+        several actuators ``"u2"``, ``"u_command2"``, ... (the channel, from 1).
     """
 
     def __init__(self, loop: ClosedLoop, threshold: float, *, spectral_density: Any = 1.0,

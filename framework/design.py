@@ -77,7 +77,8 @@ import numpy as np
 
 from ._controllers import LTIController, StaticGain
 from ._delay import Delay
-from ._structures import ShearBuilding, Structure
+from ._linear_structures import LinearStructure
+from ._structures import Structure
 from .errors import ModelError
 
 __all__ = [
@@ -154,26 +155,21 @@ def state_sensors(structure: Structure) -> tuple[str, ...]:
 
 
 def stiffness_matrix(structure: Structure, nominal: Mapping[str, Any]) -> np.ndarray:
-    """The stiffness matrix ``K_s`` (n x n) of a :class:`~robustrel.ShearBuilding` at ``nominal``.
-
-    Computed as ``M (-A_xv)`` with ``M = diag(masses)`` and ``A_xv`` the velocity-from-displacement
-    block of the state matrix, i.e. the tridiagonal shear-frame matrix of the story stiffnesses.
+    """The stiffness matrix ``K_s`` (n x n) of a :class:`~robustrel.LinearStructure` (a
+    :class:`~robustrel.ShearBuilding` among them) at ``nominal``, its devices' springs included.
 
     Parameters
     ----------
-    structure : ShearBuilding
-        The building.
+    structure : LinearStructure
+        The structure.
     nominal : mapping name -> float
         The parameter values.
     """
-    if not isinstance(structure, ShearBuilding):
-        raise ModelError(f"stiffness_matrix needs a ShearBuilding, got {structure!r}; give "
+    if not isinstance(structure, LinearStructure):
+        raise ModelError(f"stiffness_matrix needs a LinearStructure, got {structure!r}; give "
                          "state_weight explicitly for other structures")
     p = _nominal_batch(structure, nominal)
-    n = structure.n_stories
-    A = structure.matrices(p).A[0]
-    masses = np.array([p[nm][0] for nm in structure.mass_names])
-    K = masses[:, None] * (-A[n:, :n])
+    K = structure.second_order(p)[2][0]
     return 0.5 * (K + K.T)
 
 
@@ -246,7 +242,7 @@ def lqr(structure: Structure, nominal: Mapping[str, Any], *, weights: Any = None
     Parameters
     ----------
     structure : Structure
-        The plant; the default weights need a :class:`~robustrel.ShearBuilding`.
+        The plant; the default weights need a :class:`~robustrel.LinearStructure`.
     nominal : mapping str -> float
         Parameter values of the design point (e.g. the means).
     weights : array_like, shape (2n, 2n), optional
@@ -291,9 +287,11 @@ def _augmented(structure: Structure, p: Mapping[str, np.ndarray], sensors: Seque
     n = B.shape[0]
     if delay is None:
         return A, B, E, Cy, Dy, 0
-    if delay.parameter not in p:
-        raise ModelError(f"nominal needs the delay parameter {delay.parameter!r}")
-    d = delay.system(float(p[delay.parameter][0]))
+    names = delay.channel_names(B.shape[1])
+    missing = [nm for nm in names if nm not in p]
+    if missing:
+        raise ModelError(f"nominal needs the delay parameter {missing[0]!r}")
+    d = delay.system([float(p[nm][0]) for nm in names], B.shape[1])
     Aq, Bq, Cq, Dq = (np.asarray(M, dtype=float) for M in (d.A, d.B, d.C, d.D))
     nq = Aq.shape[0]
     Aa = np.block([[A, B @ Cq], [np.zeros((nq, n)), Aq]])
@@ -374,9 +372,10 @@ def lqg(structure: Structure, nominal: Mapping[str, Any], sensors: Sequence[str]
     ratio = _positive("noise_ratio", noise_ratio)
     p = _nominal_batch(structure, nominal)
     if delay is not None:
-        if delay.parameter not in nominal:
-            raise ModelError(f"nominal needs the delay parameter {delay.parameter!r}")
-        _positive(f"nominal[{delay.parameter!r}] (delay, s)", nominal[delay.parameter])
+        for name in delay.channel_names(structure.n_inputs):
+            if name not in nominal:
+                raise ModelError(f"nominal needs the delay parameter {name!r}")
+            _positive(f"nominal[{name!r}] (delay, s)", nominal[name])
     Q0, R = _weights(structure, nominal, state_weight, gamma, control_weight)
     Aa, Ba, Ea, Ca, Da, nq = _augmented(structure, p, sensors, delay)
     n = structure.n_states

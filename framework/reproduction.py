@@ -136,8 +136,8 @@ def threedof_figures(folder: str, *, n_samples: int = 5_000, seed: int = 0) -> l
     from ._closed_loop import ClosedLoop
     from ._controllers import StaticGain
     from ._figures import monte_carlo_rms, plot_cdfs
+    from ._shear_building import ShearBuilding
     from ._stability import Stability
-    from ._structures import ShearBuilding
 
     labels = {"state_feedback_g200": "Structural state feedback, gamma=200",
               "accel_feedback_g200": "Acceleration feedback, gamma=200",
@@ -339,7 +339,7 @@ def _nominal_claims() -> list[Record]:
     from ._closed_loop import ClosedLoop
     from ._controllers import StaticGain
     from ._response import rms
-    from ._structures import ShearBuilding
+    from ._shear_building import ShearBuilding
 
     records: list[Record] = []
     space = sp.threedof_space()

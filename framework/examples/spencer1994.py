@@ -24,8 +24,8 @@ from .._limit_states import LimitState
 from .._parameters import ParameterSpace
 from .._problem import ReliabilityProblem
 from .._rms_limit_states import RMSControl, RMSResponse
+from .._shear_building import ShearBuilding
 from .._stability import Stability
-from .._structures import ShearBuilding
 from ..errors import ModelError
 
 __all__ = [
