@@ -34,11 +34,13 @@ from ._limit_states import (
 from ._linear_structures import Affine, LinearStructure, ModalDamping, RayleighDamping
 from ._parameters import Parameter, ParameterSpace
 from ._problem import ReliabilityProblem
+from ._problem_file import load_problem_file
 from ._response import rms
 from ._results import DesignPoint, ReliabilityResult
 from ._rms_limit_states import RMSControl, RMSResponse
 from ._shear_building import ShearBuilding
 from ._stability import Stability
+from ._state_space import StateSpaceStructure
 from ._structures import Structure
 from .errors import (
     AnalysisError,
@@ -84,11 +86,13 @@ __all__ = [
     "RobustrelError",
     "ShearBuilding",
     "Stability",
+    "StateSpaceStructure",
     "StaticGain",
     "Structure",
     "analyze",
     "backends",
     "deterministic",
+    "load_problem_file",
     "lognormal",
     "marginal",
     "nonnegative",

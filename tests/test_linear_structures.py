@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
+import control
 import numpy as np
 import pytest
 
@@ -105,3 +109,43 @@ def test_a_force_excitation_and_drift_outputs():
 def test_bad_input_is_a_model_error_naming_it(build, match):
     with pytest.raises(rr.ModelError, match=match):
         build()
+
+
+# ------------------------------------------------- ShearBuilding rebuilt on LinearStructure
+REFERENCE = json.loads((Path(__file__).parent / "data" / "shear_building_reference.json")
+                       .read_text())
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_shear_building_has_the_matrices_it_had_before_it_was_a_linear_structure(n):
+    ref = REFERENCE["matrices"][str(n)]
+    building = rr.ShearBuilding(n)
+    assert isinstance(building, rr.LinearStructure)
+    p = {k: np.array(v) for k, v in ref["params"].items()}
+    plant = building.matrices(p)
+    for name in "ABE":  # bitwise: the same arithmetic
+        np.testing.assert_array_equal(getattr(plant, name), np.array(ref[name]))
+    C, D = building.outputs(p, ref["outputs"])
+    np.testing.assert_array_equal(C, np.array(ref["C"]))
+    np.testing.assert_array_equal(D, np.array(ref["D"]))
+
+
+def _reference_problem(key: str) -> rr.ReliabilityProblem:
+    example, controller, limit_state = key.split("/")[:3]
+    if example == "sdof":
+        return sp.sdof_problem(controller, limit_state)
+    real = REFERENCE["controllers"][controller]
+    system = control.ss(*(np.array(real[m]) for m in "ABCD"))
+    sensors = sp.THREEDOF_DESIGNS[controller][0]
+    loop = sp.threedof_loop(rr.LTIController(system, sensors, feedback="positive"))
+    return rr.ReliabilityProblem(sp.threedof_space(),
+                                 sp.threedof_limit_state(limit_state, loop, controller))
+
+
+@pytest.mark.parametrize("key", [
+    pytest.param(k, marks=pytest.mark.slow) if k.startswith("3dof") and "rms" in k else k
+    for k in sorted(REFERENCE["betas"])])
+def test_shear_building_gives_the_betas_it_gave_before(key):
+    method = key.split("/")[3]
+    result = rr.analyze(_reference_problem(key), method, sample_check=0)
+    assert result.beta == pytest.approx(REFERENCE["betas"][key], rel=1e-9)
