@@ -170,11 +170,11 @@ _SIZE_KEYS = {"static_gain": "gain", "transfer_function": "numerators", "state_s
 
 
 def _key_of(rec: ControllerRecord, message: str) -> Path:
-    """The key a controller's error is about: the value it names, else the controller."""
-    for key in rec.values:
-        if re.search(rf"\b{re.escape(key)}\b", message):
-            return (*rec.path, key)
-    return rec.path
+    """The key a controller's error is about: the value it names first, else the
+    controller."""
+    found = [(m.start(), key) for key in rec.values
+             if (m := re.search(rf"\b{re.escape(key)}\b", message))]
+    return (*rec.path, min(found)[1]) if found else rec.path
 
 
 def build_controller(ck: Checker, rec: ControllerRecord, structure: Structure,

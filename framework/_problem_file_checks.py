@@ -92,8 +92,9 @@ class Checker:
             return None
         for key in value:
             if key not in allowed:
-                self.error((*path, key), f"unknown key {key!r}; {hint(key, allowed)}the keys "
-                                          f"of {format_path(path)} are {', '.join(allowed)}")
+                where = f"the keys of {format_path(path)}" if path else "the top-level keys"
+                self.error((*path, key), f"unknown key {key!r}; {hint(key, allowed)}{where} "
+                                         f"are {', '.join(allowed)}")
         for key in required:
             if key not in value:
                 self.error((*path, key), f"missing key {key!r} in {format_path(path)}")
@@ -275,12 +276,11 @@ class Checker:
             if len(row) != width or not row:
                 self.error((*path, i), f"row {i} has {len(row)} entries but row 0 has "
                                         f"{width}; every row of {what} has the same length")
-        if (rows is not None and len(value) != rows) or (columns is not None and width != columns):
+        if (rows is not None and len(value) != rows) or (columns is not None
+                                                          and width != columns):
             want = f"({rows if rows is not None else 'any'}, " \
                    f"{columns if columns is not None else 'any'})"
             self.error(path, f"has shape ({len(value)}, {width}) but must be {want} ({what})")
-        if self.count() > before:
-            return None
         out = [[self.expression(v, (*path, i, j), parameters) for j, v in enumerate(row)]
                for i, row in enumerate(value)]
         if self.count() > before:

@@ -285,8 +285,9 @@ def _option_names(cls: type) -> set[str] | None:
     return set(_options_of(cls))
 
 
-def check_backends(ck: Checker, value: Any, registry: Any) -> list[BackendRecord] | None:
-    """The ``[backends]`` table: one table of options per registered back-end, in order.
+def check_backends(ck: Checker, value: Any, registry: Any) -> list[BackendRecord]:
+    """The ``[backends]`` table: one table of options per registered back-end, in order (the
+    known options of the known back-ends, to be built; the others recorded as errors).
 
     Parameters
     ----------
@@ -301,8 +302,8 @@ def check_backends(ck: Checker, value: Any, registry: Any) -> list[BackendRecord
     if not isinstance(value, dict) or not value:
         ck.error(path, "must be a table of back-ends, each a table of its options (e.g. "
                        "[backends.sorm] and [backends.is] with max_samples = 50000)")
-        return None
-    out, before = [], ck.count()
+        return []
+    out = []
     for name, options in value.items():
         p = (*path, name)
         try:
@@ -315,10 +316,11 @@ def check_backends(ck: Checker, value: Any, registry: Any) -> list[BackendRecord
                         "the defaults)")
             continue
         known = _option_names(cls)
-        for key in options:
-            if known is not None and key not in known:
-                ck.error((*p, key), f"unknown option {key!r} of back-end {name!r}; "
-                                     f"{hint(key, known)}its options are "
-                                     f"{', '.join(sorted(known))}")
-        out.append(BackendRecord(name, dict(options), p))
-    return None if ck.count() > before else out
+        unknown = [key for key in options if known is not None and key not in known]
+        for key in unknown:
+            ck.error((*p, key), f"unknown option {key!r} of back-end {name!r}; "
+                                 f"{hint(key, known or ())}its options are "
+                                 f"{', '.join(sorted(known or ()))}")
+        kept = {k: v for k, v in options.items() if k not in unknown}
+        out.append(BackendRecord(name, kept, p))  # its values are checked when it is built
+    return out

@@ -106,11 +106,16 @@ def _check_shear(ck: Checker, t: dict[str, Any], path: Path,
     mass = _stories(ck, t, "mass", path, None, parameters)
     n = len(mass) if mass else None
     stiffness = _stories(ck, t, "stiffness", path, n, parameters)
-    damping = (_stories(ck, t, "damping", path, n, parameters) if "damping" in t
-               else [0.0] * (n or 0))
+    damping: Any = [0.0] * (n or 0)
+    if isinstance(t.get("damping"), dict) and n is not None:  # Rayleigh or modal
+        damping = _damping(ck, t["damping"], (*path, "damping"), n, parameters)
+    elif "damping" in t:
+        damping = _stories(ck, t, "damping", path, n, parameters)
     if ck.count() > before or mass is None or stiffness is None or damping is None:
         return None
-    rules = (("mass", mass, positive("mass")), ("damping", damping, nonnegative("damping")),
+    story_damping = isinstance(damping, list)
+    rules = (("mass", mass, positive("mass")),
+             ("damping", damping if story_damping else [], nonnegative("damping")),
              ("stiffness", stiffness, positive("stiffness")))
     order: list[str] = []
     domains: dict[str, Domain] = {}
@@ -124,12 +129,14 @@ def _check_shear(ck: Checker, t: dict[str, Any], path: Path,
     return StructureRecord(
         kind="shear_building", n_dof=n, mass=_story_parts(mass, diagonal=True),
         stiffness=_story_parts(stiffness, diagonal=False),
-        damping=_story_parts(damping, diagonal=False), order=tuple(dict.fromkeys(order)),
+        damping=_story_parts(damping, diagonal=False) if story_damping else damping,
+        order=tuple(dict.fromkeys(order)),
         domains=domains)
 
 
 def _damping(ck: Checker, value: Any, path: Path, n: int,
              parameters: Collection[str]) -> Parts | tuple[Any, ...] | None:
+    """A damping matrix, or Rayleigh's ``a0 M + a1 K``, or modal ratios."""
     if isinstance(value, list):
         entries = ck.matrix(value, path, parameters, rows=n, columns=n,
                             what=f"the ({n}, {n}) damping matrix")

@@ -1,4 +1,5 @@
-"""The ``robustrel`` command line: reproduce the paper, compare back-ends, list them.
+"""The ``robustrel`` command line: reproduce the paper, compare back-ends, list them, check and
+run problem files.
 
 ``main(argv)`` runs it from Python as the console script does.
 
@@ -20,6 +21,7 @@ from collections.abc import Sequence
 from typing import Any, NoReturn
 
 from ._atomic import atomic_write_text, check_output_path
+from ._problem_file_text import ProblemFileError
 from .errors import RobustrelError
 
 __all__ = ["main"]
@@ -217,6 +219,49 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check(args: argparse.Namespace) -> int:
+    from ._problem_file import load_problem_file
+
+    print(load_problem_file(args.file).summary())
+    return 0
+
+
+def _run_file(args: argparse.Namespace) -> int:
+    from ._problem_file import load_problem_file
+    from ._problem_file_run import format_run, iter_run
+
+    if args.json:
+        check_output_path(args.json, "--json")
+    pf = load_problem_file(args.file)  # every error of the file before anything is computed
+    chosen = None
+    if args.backends is not None:
+        names = [n.strip() for n in args.backends.split(",") if n.strip()]
+        if not names:
+            raise UsageError("--backends lists no back-end; give comma-separated names, e.g. "
+                             "--backends form,sorm")
+        chosen = pf.select_backends(names)
+    rows: list[Any] = []
+    t0 = time.perf_counter()
+    try:
+        for row in iter_run(pf, chosen):
+            rows.append(row)
+    except KeyboardInterrupt:
+        _print_run(rows, args, format_run, time.perf_counter() - t0)
+        _fail(f"interrupted; kept the {len(rows)} finished analys{'i' if len(rows) == 1 else 'e'}s")
+        return EXIT_INTERRUPTED
+    _print_run(rows, args, format_run, time.perf_counter() - t0)
+    return 0
+
+
+def _print_run(rows: Sequence[Any], args: argparse.Namespace, fmt: Any, elapsed: float) -> None:
+    if rows:
+        print(fmt(rows))
+    print(f"\n{len(rows)} analys{'i' if len(rows) == 1 else 'e'}s in {elapsed:.1f} s")
+    if args.json:
+        atomic_write_text(args.json, json.dumps([r.to_dict() for r in rows], indent=1))
+        print(f"wrote {args.json}")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="robustrel", description=(
         "Reliability-based robustness of controlled structures (Spencer et al. 1994)."))
@@ -247,6 +292,16 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("backends", help="list registered back-ends (and broken plugins)")
     b.add_argument("--json", metavar="FILE", help="write the list as JSON")
     b.set_defaults(func=_backends)
+    k = sub.add_parser("check", help="check a problem file (TOML) without computing anything")
+    k.add_argument("file", help="the problem file (see docs/problem-files.md)")
+    k.set_defaults(func=_check)
+    f = sub.add_parser("run", help="run a problem file: every controller, limit state and "
+                                   "back-end it states")
+    f.add_argument("file", help="the problem file (see docs/problem-files.md)")
+    f.add_argument("--json", metavar="OUT", help="write one JSON record per analysis")
+    f.add_argument("--backends", help="comma-separated back-end names replacing the file's "
+                                      "(their options from the file where it gives them)")
+    f.set_defaults(func=_run_file)
     return p
 
 
@@ -257,6 +312,10 @@ def _run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         _fail("interrupted")
         return EXIT_INTERRUPTED
+    except ProblemFileError as exc:
+        for line in exc.lines():  # every error of the file, one line each
+            _fail(line)
+        return 2
     except RobustrelError as exc:
         _fail(exc)
         return 2

@@ -15,7 +15,9 @@ source.  What is here:
   :func:`clopper_pearson`, :func:`empirical_cdf`, :func:`check_sampling_budget`, the
   series-system integral (:func:`series_system`, :func:`series_probability`) and
   :mod:`standard_normal` (``cdf``, ``sf``, ``pdf``, ``logpdf``, ``logsf``, ``ppf`` of the
-  standard normal distribution, straight from :mod:`scipy.special`).
+  standard normal distribution, straight from :mod:`scipy.special`);
+- :func:`progress`: a progress bar for a long loop (``with progress(total, "mcs") as bar:`` and
+  ``bar.update(n)``), drawn on standard error only when that is a terminal.
 
 ``docs/plugins.md`` writes a complete back-end with these names.
 """
@@ -31,6 +33,7 @@ from ._estimators import (
     empirical_cdf,
 )
 from ._problem import ReliabilityProblem
+from ._progress import progress
 from ._results import STATUSES, DesignPoint, ReliabilityResult
 from ._system import SeriesSystem, series_probability, series_system
 from .errors import AnalysisError, CapabilityError, ModelError, RobustrelError
@@ -56,6 +59,7 @@ __all__ = [
     "empirical_cdf",
     "get_registry",
     "hookimpl",
+    "progress",
     "register_plugin",
     "series_probability",
     "series_system",

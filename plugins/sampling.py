@@ -3,11 +3,12 @@
 Both draw standard normal points in batches from the generator that :meth:`Backend.analyze`
 seeds, evaluate the series-system limit state (``min_j g_j``) on whole batches, and stop at a
 target coefficient of variation or at a budget of samples or of time (``max_time_s``), whichever
-comes first.  With a time budget the batches are sized to the clock: the first holds one point,
-and each later one is sized from the measured cost per point to take at most a quarter of the
-time left (and at most ten times the previous one), so that a slow, unvectorised limit state
-overruns the budget by at most one such batch.  A run stopped by the clock returns its estimate
-so far with status ``not_converged``.
+comes first, with a progress bar of the samples drawn in a terminal
+(``robustrel.plugin.progress``).  With a time budget the batches are sized to the clock: the
+first holds one point, and each later one is sized from the measured cost per point to take at
+most a quarter of the time left (and at most ten times the previous one), so that a slow,
+unvectorised limit state overruns the budget by at most one such batch.  A run stopped by the
+clock returns its estimate so far with status ``not_converged``.
 
 The options are checked when a back-end is constructed (``option_bounds``: counts >= 1,
 tolerances and time budgets > 0, confidence levels in (0, 1)).  Importance sampling works in
@@ -36,6 +37,7 @@ from robustrel.plugin import (
     empirical_cdf,
     get_registry,
     hookimpl,
+    progress,
 )
 
 __all__ = ["COUNT", "POSITIVE", "PROBABILITY", "ImportanceSampling", "MonteCarlo", "TimeBudget",
@@ -206,18 +208,20 @@ class MonteCarlo(Backend):
         values: list[np.ndarray] = []
         cov = np.inf
         least = min(int(self.batch_size), int(self.max_samples))  # trusted c.o.v. (see below)
-        while n < self.max_samples:  # at least one batch, also when the time is out
-            m = clock.next_batch(self.max_samples - n)
-            t0 = time.perf_counter()
-            g = problem.system_g_u(rng.standard_normal((m, problem.n_random)))
-            clock.record(m, time.perf_counter() - t0)
-            values.append(g)
-            n += m
-            k += int(np.count_nonzero(g <= 0))
-            p = k / n
-            cov = np.sqrt((1 - p) / (n * p)) if k else np.inf
-            if (cov <= self.target_cov and n >= least) or clock.out():
-                break
+        with progress(self.max_samples, "mcs", unit="sample") as bar:
+            while n < self.max_samples:  # at least one batch, also when the time is out
+                m = clock.next_batch(self.max_samples - n)
+                t0 = time.perf_counter()
+                g = problem.system_g_u(rng.standard_normal((m, problem.n_random)))
+                clock.record(m, time.perf_counter() - t0)
+                values.append(g)
+                n += m
+                bar.update(m)
+                k += int(np.count_nonzero(g <= 0))
+                p = k / n
+                cov = np.sqrt((1 - p) / (n * p)) if k else np.inf
+                if (cov <= self.target_cov and n >= least) or clock.out():
+                    break
         p = k / n
         ci = clopper_pearson(k, n, self.confidence)
         messages = []
@@ -339,21 +343,23 @@ class ImportanceSampling(Backend):
         log_s1 = log_s2 = -math.inf  # logs of the sums of the weights and of their squares
         log_p, cov = -math.inf, math.inf
         least = min(int(self.batch_size), int(self.max_samples))  # trusted c.o.v.
-        while n < self.max_samples:  # at least one batch, also when the time is out
-            m = clock.next_batch(self.max_samples - n)
-            t0 = time.perf_counter()
-            which = rng.choice(len(centres), size=m, p=np.exp(logw))
-            u = centres[which] + rng.standard_normal((m, q))
-            g = problem.system_g_u(u)
-            clock.record(m, time.perf_counter() - t0)
-            lw = log_importance_weights(u[g <= 0], centres, logw)  # the failures' weights
-            if lw.size:
-                log_s1 = float(np.logaddexp(log_s1, special.logsumexp(lw)))
-                log_s2 = float(np.logaddexp(log_s2, special.logsumexp(2.0 * lw)))
-            n += m
-            log_p, cov = log_importance_estimate(log_s1, log_s2, n)
-            if (cov <= self.target_cov and n >= least) or clock.out():
-                break
+        with progress(self.max_samples, "is", unit="sample") as bar:
+            while n < self.max_samples:  # at least one batch, also when the time is out
+                m = clock.next_batch(self.max_samples - n)
+                t0 = time.perf_counter()
+                which = rng.choice(len(centres), size=m, p=np.exp(logw))
+                u = centres[which] + rng.standard_normal((m, q))
+                g = problem.system_g_u(u)
+                clock.record(m, time.perf_counter() - t0)
+                lw = log_importance_weights(u[g <= 0], centres, logw)  # the failures' weights
+                if lw.size:
+                    log_s1 = float(np.logaddexp(log_s1, special.logsumexp(lw)))
+                    log_s2 = float(np.logaddexp(log_s2, special.logsumexp(2.0 * lw)))
+                n += m
+                bar.update(m)
+                log_p, cov = log_importance_estimate(log_s1, log_s2, n)
+                if (cov <= self.target_cov and n >= least) or clock.out():
+                    break
         status, messages = "converged", list(form.messages)
         p, log_p, ci, log_ci = clipped_estimate(log_p, cov, self.confidence, messages)
         if cov > self.target_cov or n < least:
