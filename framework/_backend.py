@@ -19,7 +19,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from ._options import validate_options
+from ._options import check_option_names, validate_options
 from ._problem import ReliabilityProblem
 from ._result_checks import CheckReport, check_answer
 from ._results import ReliabilityResult
@@ -208,6 +208,8 @@ def _validating(init: Callable[..., None]) -> Callable[..., None]:
     validation."""
     @functools.wraps(init)
     def run(self: Backend, *args: Any, **kwargs: Any) -> None:
+        if type(self).__init__ is run:
+            check_option_names(type(self), kwargs)
         init(self, *args, **kwargs)
         if type(self).__init__ is run:
             self.validate_options()

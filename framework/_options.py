@@ -103,3 +103,26 @@ def validate_options(backend: Any, bounds: Mapping[str, tuple[float, float]]) ->
                     and low <= value <= high):
                 raise ModelError(f"back-end {label!r}: option {name}={value!r} must lie in "
                                  f"[{low:g}, {high:g}]")
+
+
+def check_option_names(cls: type, given: Mapping[str, Any]) -> None:
+    """Raise a :class:`ModelError` naming an option the back-end ``cls`` does not have (one that
+    its ``__init__`` would refuse with a bare ``TypeError``), with the options it has.
+
+    Parameters
+    ----------
+    cls : type
+        The back-end class.
+    given : mapping option -> value
+        The keyword arguments of the construction.
+    """
+    params = inspect.signature(cls.__init__).parameters.values()
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        return
+    known = [p.name for p in params if p.name != "self" and p.kind in (
+        inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)]
+    unknown = [k for k in given if k not in known]
+    if unknown:
+        label = getattr(cls, "name", "") or cls.__name__
+        raise ModelError(f"back-end {label!r} has no option {unknown[0]!r}; its options are "
+                         f"{', '.join(known) or 'none'}")

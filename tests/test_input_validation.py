@@ -463,3 +463,11 @@ def test_parameter_space_of_a_generator():
 def test_sensors_given_as_one_name():
     assert StaticGain([1.0], "x1").sensors == ("x1",)  # not ('x', '1')
     one_line_error(ModelError, lambda: StaticGain([1.0], 5), "sensors", "5")
+
+
+@pytest.mark.parametrize("method", ["form", "sorm", "mcs", "is"])
+def test_an_unknown_option_is_named_with_the_options_there_are(method):
+    from robustrel.registry import get_registry
+
+    one_line_error(ModelError, lambda: get_registry().create(method, n_samples=10),
+                   f"back-end '{method}' has no option 'n_samples'", "its options are")
