@@ -17,7 +17,14 @@ from ._expressions import Expression
 from ._linear_structures import LinearStructure, ModalDamping, RayleighDamping
 from ._problem_file_checks import Checker, Entry
 from ._problem_file_matrices import build_matrix, entry_parts
+from ._problem_file_state_space import (
+    STATE_SPACE_KEYS,
+    StateSpaceRecord,
+    build_state_space,
+    check_state_space,
+)
 from ._problem_file_text import Path
+from ._structures import Structure
 
 __all__ = ["DEVICES", "STRUCTURE_KINDS", "StructureRecord", "build_structure",
            "check_structure"]
@@ -29,6 +36,7 @@ STRUCTURE_KINDS: dict[str, tuple[str, ...]] = {
     "shear_building": ("kind", "mass", "stiffness", "damping", "devices", "dof_labels"),
     "linear": ("kind", "mass", "stiffness", "damping", "actuators", "excitation", "ground",
                "devices", "dof_labels"),
+    "state_space": STATE_SPACE_KEYS,
 }
 #: The kinds of device: required keys, optional keys with their defaults.
 DEVICES: dict[str, tuple[tuple[str, ...], dict[str, Any]]] = {
@@ -246,7 +254,7 @@ def _check_device(ck: Checker, value: Any, path: Path, n: int,
 
 
 def check_structure(ck: Checker, value: Any, parameters: Collection[str]
-                    ) -> StructureRecord | None:
+                    ) -> StructureRecord | StateSpaceRecord | None:
     """The ``[structure]`` table as a record, or None after recording its errors.
 
     Parameters
@@ -266,9 +274,12 @@ def check_structure(ck: Checker, value: Any, parameters: Collection[str]
     kind = ck.string(value.get("kind"), (*path, "kind"), choices=kinds, what="kind of structure")
     if kind is None:
         return None
-    t = ck.table(value, path, allowed=STRUCTURE_KINDS[kind], required=("mass", "stiffness"))
-    if t is None or "mass" not in t or "stiffness" not in t:
+    required = ("A", "B", "E") if kind == "state_space" else ("mass", "stiffness")
+    t = ck.table(value, path, allowed=STRUCTURE_KINDS[kind], required=required)
+    if t is None or any(k not in t for k in required):
         return None
+    if kind == "state_space":
+        return check_state_space(ck, t, path, parameters)
     before = ck.count()
     record = (_check_shear if kind == "shear_building" else _check_linear)(ck, t, path,
                                                                            parameters)
@@ -308,16 +319,19 @@ def _damping_spec(damping: Any, n: int) -> Any:
     return ModalDamping(damping[1])
 
 
-def build_structure(record: StructureRecord, domains: dict[str, Domain]) -> LinearStructure:
+def build_structure(record: StructureRecord | StateSpaceRecord,
+                    domains: dict[str, Domain]) -> Structure:
     """The structure of a checked record.
 
     Parameters
     ----------
-    record : StructureRecord
+    record : StructureRecord or StateSpaceRecord
         The checked ``[structure]`` table.
     domains : mapping name -> Domain
         The physical domains the file gives (they override the shear building's defaults).
     """
+    if isinstance(record, StateSpaceRecord):
+        return build_state_space(record, domains)
     n = record.n_dof
     devices = tuple(_device(kind, args) for kind, args, _ in record.devices)
     return LinearStructure(

@@ -458,3 +458,64 @@ controllers = ["design"]
         np.testing.assert_allclose(g_ss(1j * w), g_tf(1j * w), rtol=1e-10)
     K = s.second_order(p)[2]
     np.testing.assert_allclose(K[:, 2, 2], 0.9 * p["k"] + 500.0, rtol=1e-14)
+
+
+STATE_SPACE = BASE.replace("""[structure]
+kind = "shear_building"
+mass = ["m"]
+damping = ["c"]
+stiffness = ["k"]
+
+[[structure.devices]]
+kind = "active_tendon"
+floor = 1
+""", """[structure]
+kind = "state_space"
+A = [[0.0, 1.0],
+     ["-k / m", "-c / m"]]
+B = [[0.0],
+     ["-4 * k_c * cos(alpha * 3.141592653589793 / 180) / m"]]
+E = [[0.0],
+     [-1.0]]
+outputs = { x = [1.0, 0.0], v = { row = [0.0, 1.0] }, f = { row = [0, 0], feedthrough = [2.0] } }
+""")
+
+
+def test_a_state_space_structure_states_the_sdof_loop(tmp_path):
+    pf = rr.load_problem_file(_write(tmp_path, STATE_SPACE))
+    assert isinstance(pf.structure, rr.StateSpaceStructure)
+    assert {"x", "v", "f", "z1", "z2"} <= set(pf.structure.output_names)
+    p = _points(sp.sdof_space())
+    ours, theirs = pf.loops["lqr"].assemble(p), sp.sdof_loop("lqr").assemble(p)
+    np.testing.assert_allclose(ours.A, theirs.A, rtol=1e-13, atol=1e-10)
+    np.testing.assert_allclose(ours.E, theirs.E, rtol=1e-13, atol=0)
+    C, D = pf.structure.outputs(p, ["f"])
+    assert np.all(C == 0) and np.all(D == 2.0)
+    ref = rr.analyze(sp.sdof_problem("lqr", "stability"), "form", sample_check=0)
+    got = rr.analyze(pf.problem("lqr", "stability"), "form", sample_check=0)
+    assert got.beta == pytest.approx(ref.beta, rel=1e-6)
+
+
+def test_a_state_space_row_of_the_wrong_length_is_named(tmp_path, capsys, no_analysis):
+    text = STATE_SPACE.replace("x = [1.0, 0.0]", "x = [1.0, 0.0, 3.0]")
+    issue = _one(refused(tmp_path, text, capsys, no_analysis), "structure.outputs.x")
+    assert issue.line == _line(text, "outputs = ") and "2 entries" in issue.message
+
+
+def test_the_amd_file_states_the_builders_problem():
+    from robustrel.examples import amd_building as ab
+
+    pf = rr.load_problem_file(EXAMPLES / "amd_building.toml")
+    assert pf.space.names == ab.space().names
+    assert list(pf.backends) == ["sorm", "is"]
+    p = _points(ab.space(), n=8, seed=3)
+    ours, theirs = pf.loops["lqg"].assemble(p), ab.loop().assemble(p)
+    scale = np.abs(theirs.A).max()
+    np.testing.assert_allclose(ours.A, theirs.A, rtol=1e-12, atol=1e-12 * scale)
+    np.testing.assert_allclose(ours.E, theirs.E, rtol=1e-12, atol=0)
+    assert pf.loops["lqg"].domains == ab.loop().domains
+    for name in ab.LIMIT_STATES:
+        mine, ref = pf.problem("lqg", name).limit_state, ab.limit_state(name)
+        assert type(mine) is type(ref)
+        for attr in ("output", "threshold", "spectral_density"):
+            assert getattr(mine, attr, None) == getattr(ref, attr, None), (name, attr)
