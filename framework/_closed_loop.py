@@ -207,7 +207,11 @@ class ClosedLoop:
         p : mapping name -> (N,) array
             The batch.
         """
-        return physical_mask(self.domains, p)
+        ok, why = self.structure.physical(p)
+        if self.delay is not None:
+            ok_d, why_d = physical_mask({n: positive("delay") for n in self.delay.parameters}, p)
+            ok, why = ok & ok_d, [*why, *why_d]
+        return ok, why
 
     def assemble(self, p: Mapping[str, np.ndarray]) -> ClosedLoopBatch:
         """Closed-loop matrices for a batch of parameters (name -> (N,) arrays).

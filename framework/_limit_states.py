@@ -427,6 +427,17 @@ class LoopLimitState(LimitState):
     def domains(self) -> Mapping[str, Domain]:
         return self.loop.domains
 
+    def physical(self, p: Batch) -> tuple[np.ndarray, list[str]]:
+        """The loop's physical samples (its parameters' domains and what its structure
+        requires besides, such as a positive definite mass matrix).
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
+        return self.loop.physical(p)
+
     def gradient_blocks(self, p: Batch, fn: Callable[[Batch], tuple[np.ndarray, np.ndarray]]
                         ) -> tuple[np.ndarray, np.ndarray]:
         """``fn(p)`` (values and exact derivatives) over blocks of points small enough that

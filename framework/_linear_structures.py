@@ -52,6 +52,10 @@ class Affine:
         shape = next(iter(shapes))
         self.constant = (np.zeros(shape) if constant is None
                          else real_array("constant", constant, "a matrix of real numbers"))
+        for k, m in {"constant": self.constant, **mats}.items():
+            if not np.all(np.isfinite(m)):
+                raise ModelError(f"an Affine matrix's {k} has entries that are not finite: "
+                                 f"{m.tolist()}")
         self.terms = mats
         self.shape: tuple[int, int] = (int(shape[0]), int(shape[1]))
 
@@ -230,6 +234,7 @@ class LinearStructure(Structure):
         self._n_inputs = self._n_forces + len(self.devices)
         if self._n_inputs == 0:
             raise ModelError("a LinearStructure needs actuators (a matrix B_u) or devices")
+        _check_shapes(self, self.n_dof, self._n_forces)
         self._own = _own_dofs(self.devices, self.n_dof)
         self.n_total_dof = self.n_dof + sum(d.extra_dofs for d in self.devices)
         if excitation is not None and ground is not None:
@@ -277,6 +282,33 @@ class LinearStructure(Structure):
     def domains(self) -> dict[str, Domain]:
         return dict(self._domains)
 
+    def physical(self, p: Batch) -> tuple[np.ndarray, list[str]]:
+        """The samples inside the parameters' domains whose mass matrix (devices' included) is
+        positive definite, and what is wrong with the others.
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
+        ok, why = super().physical(p)
+        if isinstance(self.mass, Affine) and not self.mass.terms:
+            return ok, why  # a constant mass was checked when the structure was built
+        rows = np.flatnonzero(ok)
+        if rows.size:
+            sub = {k: (np.asarray(v)[rows] if np.size(v) == ok.size else v)
+                   for k, v in p.items()}
+            M = self.second_order(sub)[0]
+            lowest = (np.diagonal(M, axis1=1, axis2=2).min(axis=1) if _diagonal(self.mass)
+                      else np.linalg.eigvalsh(M)[:, 0])
+            bad = ~(lowest > 0)
+            if bad.any():
+                ok = ok.copy()
+                ok[rows[bad]] = False
+                why = [*why, f"mass matrix not positive definite (smallest eigenvalue "
+                             f"{lowest[bad].min():.3g})"]
+        return ok, why
+
     @property
     def mode_shape_states(self) -> dict[str, int]:
         """Each degree of freedom's label and the index of its displacement in the state."""
@@ -291,25 +323,29 @@ class LinearStructure(Structure):
         p : mapping name -> (N,) array
             The batch.
         """
-        M0, K0 = self.mass(p), self.stiffness(p)
-        N, n, nt = M0.shape[0], self.n_dof, self.n_total_dof
+        n, nt = self.n_dof, self.n_total_dof
+        M0 = _shaped("mass", self.mass(p), (n, n))
+        K0 = _shaped("stiffness", self.stiffness(p), (n, n))
+        N = M0.shape[0]
         if self.damping is None:
             C0 = np.zeros_like(M0)
         elif isinstance(self.damping, RayleighDamping | ModalDamping):
             C0 = self.damping.matrix(p, M0, K0)
         else:
-            C0 = self.damping(p)
+            C0 = _shaped("damping", self.damping(p), (n, n))
         M, C, K = (np.zeros((N, nt, nt)) for _ in range(3))
         M[:, :n, :n], C[:, :n, :n], K[:, :n, :n] = M0, C0, K0
         Bu = np.zeros((N, nt, self._n_inputs))
         if self.actuators is not None:
-            Bu[:, :n, :self._n_forces] = self.actuators(p)
+            Bu[:, :n, :self._n_forces] = _shaped("actuators", self.actuators(p),
+                                                 (n, self._n_forces))
         for j, (device, own) in enumerate(zip(self.devices, self._own, strict=True)):
             device.add_terms(p, M, C, K, own)
             Bu[:, :, self._n_forces + j] = device.input_column(p, N, nt, own)
         E = None
         if self.excitation is not None:
             E0 = self.excitation(p)
+            _shaped("excitation", E0, (n, E0.shape[-1] if E0.ndim == 3 else -1))
             E = np.zeros((E0.shape[0], nt, E0.shape[2]))
             E[:, :n] = E0
         return M, C, K, Bu, E
@@ -402,3 +438,44 @@ def _output_names(n: int, ground: bool, n_forces: int, n_devices: int) -> tuple[
         out += tuple(kinds)
     out += tuple(f"f{j + 1}" for j in range(n_forces + n_devices))
     return out + tuple(f"s{n_forces + j + 1}" for j in range(n_devices))
+
+
+def _shaped(name: str, value: Any, shape: tuple[int, int]) -> np.ndarray:
+    """A batch of matrices (N, rows, columns) from a spec's evaluation, or a ModelError naming
+    the matrix when it has another shape (a column count of -1 is not checked)."""
+    arr = np.asarray(value, dtype=float)
+    rows, cols = shape
+    if arr.ndim != 3 or arr.shape[1] != rows or (cols >= 0 and arr.shape[2] != cols):
+        want = f"(N, {rows}, {cols if cols >= 0 else 'l'})"
+        raise ModelError(f"the {name} matrix came out with shape {arr.shape}; it must be {want} "
+                         "for a batch of N samples")
+    return arr
+
+
+def _check_shapes(structure: LinearStructure, n: int, r: int) -> None:
+    """A ModelError for an Affine or constant matrix of the wrong shape, and for a constant mass
+    that is not symmetric positive definite."""
+    expected = {"mass": (n, n), "stiffness": (n, n), "damping": (n, n), "actuators": (n, r),
+                "excitation": (n, None)}
+    for name, want in expected.items():
+        spec = getattr(structure, name)
+        if not isinstance(spec, Affine):
+            continue
+        if spec.shape[0] != want[0] or (want[1] is not None and spec.shape[1] != want[1]):
+            shown = f"({want[0]}, {want[1] if want[1] is not None else 'l'})"
+            raise ModelError(f"{name} has shape {spec.shape}; with {n} degrees of freedom (the "
+                             f"mass matrix's size) it must be {shown}")
+    mass = structure.mass
+    if isinstance(mass, Affine) and not mass.terms:
+        M = mass.constant
+        if not np.allclose(M, M.T) or np.linalg.eigvalsh(0.5 * (M + M.T))[0] <= 0:
+            raise ModelError(f"the mass matrix {M.tolist()} must be symmetric positive definite")
+
+
+def _diagonal(spec: MatrixSpec) -> bool:
+    """Whether an Affine matrix is diagonal for every parameter value (then, with the devices'
+    diagonal masses, positive definite exactly when its diagonal is positive)."""
+    if not isinstance(spec, Affine):
+        return False
+    return all(np.count_nonzero(m - np.diag(np.diag(m))) == 0
+               for m in (spec.constant, *spec.terms.values()))

@@ -149,3 +149,33 @@ def test_shear_building_gives_the_betas_it_gave_before(key):
     method = key.split("/")[3]
     result = rr.analyze(_reference_problem(key), method, sample_check=0)
     assert result.beta == pytest.approx(REFERENCE["betas"][key], rel=1e-9)
+
+
+@pytest.mark.parametrize("build, fragment", [
+    (lambda: rr.LinearStructure(np.ones((2, 3)), np.eye(2), np.ones((2, 1))), "mass has shape"),
+    (lambda: rr.LinearStructure(np.eye(2), np.eye(3), np.ones((2, 1))), "stiffness has shape"),
+    (lambda: rr.LinearStructure(np.eye(2), np.eye(2), np.ones((3, 1))), "actuators has shape"),
+    (lambda: rr.LinearStructure(np.eye(2), np.eye(2), np.ones((2, 1)), damping=np.eye(3)),
+     "damping has shape"),
+    (lambda: rr.LinearStructure([[np.nan, 0], [0, 1]], np.eye(2), np.ones((2, 1))),
+     "not finite"),
+    (lambda: rr.LinearStructure(-np.eye(2), np.eye(2), np.ones((2, 1))),
+     "symmetric positive definite"),
+    (lambda: rr.LinearStructure(np.eye(2), np.eye(2)), "needs actuators"),
+    (lambda: rr.LinearStructure(lambda p: np.ones((1, 3, 3)), np.eye(2), np.ones((2, 1)),
+                                n_dof=2).matrices({"a": np.ones(1)}),
+     "mass matrix came out with shape"),
+])
+def test_a_malformed_structure_is_refused_naming_the_matrix(build, fragment):
+    with pytest.raises(rr.ModelError, match=fragment):
+        build()
+
+
+def test_samples_with_an_indefinite_mass_are_not_physical():
+    structure = rr.LinearStructure(rr.Affine(constant=np.eye(2), m=[[0, 1], [1, 0]]), np.eye(2),
+                                   np.ones((2, 1)))
+    ok, why = structure.physical({"m": np.array([0.5, 2.0])})
+    assert ok.tolist() == [True, False] and "not positive definite" in why[0]
+    loop = rr.ClosedLoop(structure, rr.StaticGain([[1.0]], ("x1",)), rr.Delay("tau"))
+    ok, why = loop.physical({"m": np.array([0.5, 0.5]), "tau": np.array([0.01, -0.01])})
+    assert ok.tolist() == [True, False] and any("delay" in w for w in why)
