@@ -519,3 +519,21 @@ def test_the_amd_file_states_the_builders_problem():
         assert type(mine) is type(ref)
         for attr in ("output", "threshold", "spectral_density"):
             assert getattr(mine, attr, None) == getattr(ref, attr, None), (name, attr)
+
+
+def test_lines_are_told_through_comments_quotes_and_multi_line_values(tmp_path, capsys,
+                                                                     no_analysis):
+    text = LINEAR.replace('[parameters]', '''description = """
+a [table] = "in a string"
+"""
+[parameters]  # [not.a.header]''').replace(
+        'stiffness = [["k1 + k2", "-k2"],\n             ["-k2", "k2"]]',
+        'stiffness = [  # a comment with [brackets] and "quotes"\n'
+        '    ["k1 + k2", "-k2"],\n'
+        '    # a row later:\n'
+        '    [\'-k2\', "k2 * zz"],\n'
+        ']')
+    text = text.replace("m2 = 1.5", '"m2" = 1.5')
+    issue = _one(refused(tmp_path, text, capsys, no_analysis), "structure.stiffness[1][1]")
+    assert issue.line == _line(text, '"k2 * zz"')
+    assert "unknown name 'zz'" in issue.message
