@@ -169,3 +169,17 @@ def test_sdof_as_a_state_space_structure_has_the_shear_buildings_answer():
     with pytest.raises(rr.ModelError, match="2 entries"):
         rr.StateSpaceStructure(a, b, [[0.0], [-1.0]], outputs={"x": [1, 0, 0]}, n_states=2,
                                n_inputs=1)
+
+
+def test_a_mimo_transfer_function_controller_keeps_its_frequency_response():
+    num = [[[1.0, 2.0], [0.5]], [[3.0], [1.0, 0.0, 4.0]]]
+    den = [[[1.0, 3.0], [1.0, 1.0]], [[1.0, 2.0, 5.0], [1.0, 4.0, 4.0]]]
+    tf = control.tf(num, den)
+    controller = rr.LTIController(tf, ("x1", "x4"))
+    real = controller.realization()
+    assert real.D.shape == (2, 2)
+    for s in (0.3j, 2.0j, 1.0 + 5.0j):
+        ours = real.C @ np.linalg.solve(s * np.eye(len(real.A)) - real.A, real.B) + real.D
+        np.testing.assert_allclose(-ours, tf(s), rtol=1e-10, atol=1e-12)  # u = -K(s) y
+    loop = rr.ClosedLoop(two_device_building(), controller, rr.Delay("tau"))
+    assert loop.n_states == 8 + 6 + len(real.A)
