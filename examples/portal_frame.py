@@ -8,7 +8,8 @@ are random.  The rotations carry no mass and are condensed out statically for ev
 callable of the batch.  The numbers are illustrative (kN, t, m, s): floors of 50 t, stories of
 3.5 m, a 6 m bay, column bending stiffness 2e5 kN m^2 and beam 3e5 kN m^2, 10 % coefficient of
 variation on each, 5 % on the masses; 2 % modal damping; an actuator force between the ground and
-the first floor (an ideal active brace) under LQR state feedback through a random 14 ms delay (10 %).
+the first floor (an ideal active brace) under LQR state feedback through a random 14 ms delay
+(10 %).
 
 Run ``python examples/portal_frame.py`` for FORM and SORM of its stability and of the RMS drift of
 the first story.

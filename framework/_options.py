@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ModelError
+from .errors import ModelError, OptionError
 
 __all__ = ["validate_options"]
 
@@ -106,8 +106,9 @@ def validate_options(backend: Any, bounds: Mapping[str, tuple[float, float]]) ->
 
 
 def check_option_names(cls: type, given: Mapping[str, Any]) -> None:
-    """Raise a :class:`ModelError` naming an option the back-end ``cls`` does not have (one that
-    its ``__init__`` would refuse with a bare ``TypeError``), with the options it has.
+    """Raise an :class:`~robustrel.errors.OptionError` (a ``TypeError`` and a ``ModelError``)
+    naming an option the back-end ``cls`` does not have, with the options it has (its
+    ``__init__`` would refuse it with a bare ``TypeError``).
 
     Parameters
     ----------
@@ -124,5 +125,5 @@ def check_option_names(cls: type, given: Mapping[str, Any]) -> None:
     unknown = [k for k in given if k not in known]
     if unknown:
         label = getattr(cls, "name", "") or cls.__name__
-        raise ModelError(f"back-end {label!r} has no option {unknown[0]!r}; its options are "
+        raise OptionError(f"back-end {label!r} has no option {unknown[0]!r}; its options are "
                          f"{', '.join(known) or 'none'}")

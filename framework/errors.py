@@ -15,6 +15,7 @@ __all__ = [
     "BackendNotFoundError",
     "CapabilityError",
     "ModelError",
+    "OptionError",
     "ResultError",
     "RobustrelError",
 ]
@@ -26,6 +27,11 @@ class RobustrelError(Exception):
 
 class ModelError(RobustrelError, ValueError):
     """A structure, controller, parameter or limit state was specified wrongly."""
+
+
+class OptionError(ModelError, TypeError):
+    """A back-end was given an option it does not have; a ``TypeError`` too, as an unknown
+    keyword argument is in Python."""
 
 
 class ResultError(RobustrelError, ValueError):

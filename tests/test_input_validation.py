@@ -467,7 +467,9 @@ def test_sensors_given_as_one_name():
 
 @pytest.mark.parametrize("method", ["form", "sorm", "mcs", "is"])
 def test_an_unknown_option_is_named_with_the_options_there_are(method):
+    from robustrel.errors import OptionError
     from robustrel.registry import get_registry
 
-    one_line_error(ModelError, lambda: get_registry().create(method, n_samples=10),
+    one_line_error(OptionError, lambda: get_registry().create(method, n_samples=10),
                    f"back-end '{method}' has no option 'n_samples'", "its options are")
+    assert issubclass(OptionError, TypeError) and issubclass(OptionError, ModelError)
