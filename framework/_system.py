@@ -135,9 +135,12 @@ def _orthant(upper: np.ndarray, cov: np.ndarray, scale: float) -> float:
     if low is not None:
         return low
     abseps = max(scale * 1e-6, 1e-300)
+    # Genz's algorithm is randomised quasi-Monte Carlo: a fixed stream makes one answer of the
+    # same system (SciPy's default stream changes from call to call, by ~1e-9 here)
     return float(stats.multivariate_normal.cdf(upper, mean=np.zeros(len(upper)), cov=cov,
                                                allow_singular=True, abseps=abseps, releps=1e-6,
-                                               maxpts=200_000 * len(upper)))
+                                               maxpts=200_000 * len(upper),
+                                               rng=np.random.default_rng(0x5E71E5)))
 
 
 def _low_rank_orthant(upper: np.ndarray, cov: np.ndarray, scale: float) -> float | None:

@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
-import control
 import numpy as np
 import pytest
 
@@ -112,43 +108,57 @@ def test_bad_input_is_a_model_error_naming_it(build, match):
 
 
 # ------------------------------------------------- ShearBuilding rebuilt on LinearStructure
-REFERENCE = json.loads((Path(__file__).parent / "data" / "shear_building_reference.json")
-                       .read_text())
+# The class as it was before the rebuild, verbatim: the rebuilt one must give its matrices
+# and, under any controller and any search, its betas.
+from legacy_shear_building import LegacyShearBuilding  # noqa: E402
 
 
-@pytest.mark.parametrize("n", [1, 3])
-def test_shear_building_has_the_matrices_it_had_before_it_was_a_linear_structure(n):
-    ref = REFERENCE["matrices"][str(n)]
-    building = rr.ShearBuilding(n)
+@pytest.mark.parametrize("n, space", [(1, sp.sdof_space()), (3, sp.threedof_space())])
+def test_shear_building_has_the_matrices_it_had_before_it_was_a_linear_structure(n, space):
+    building, legacy = rr.ShearBuilding(n), LegacyShearBuilding(n)
     assert isinstance(building, rr.LinearStructure)
-    p = {k: np.array(v) for k, v in ref["params"].items()}
-    plant = building.matrices(p)
+    assert building.parameter_names == legacy.parameter_names
+    p = space.as_mapping(space.sample(40, np.random.default_rng(7))[1])
+    new, old = building.matrices(p), legacy.matrices(p)
     for name in "ABE":  # bitwise: the same arithmetic
-        np.testing.assert_array_equal(getattr(plant, name), np.array(ref[name]))
-    C, D = building.outputs(p, ref["outputs"])
-    np.testing.assert_array_equal(C, np.array(ref["C"]))
-    np.testing.assert_array_equal(D, np.array(ref["D"]))
+        np.testing.assert_array_equal(getattr(new, name), getattr(old, name))
+    names = ["x", "v", "a"] if n == 1 else ["x1", "x3", "v2", "a1", "a3"]
+    for a, b in zip(building.outputs(p, names), legacy.outputs(p, names), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert building.domains == legacy.domains
 
 
-def _reference_problem(key: str) -> rr.ReliabilityProblem:
-    example, controller, limit_state = key.split("/")[:3]
-    if example == "sdof":
-        return sp.sdof_problem(controller, limit_state)
-    real = REFERENCE["controllers"][controller]
-    system = control.ss(*(np.array(real[m]) for m in "ABCD"))
-    sensors = sp.THREEDOF_DESIGNS[controller][0]
-    loop = sp.threedof_loop(rr.LTIController(system, sensors, feedback="positive"))
-    return rr.ReliabilityProblem(sp.threedof_space(),
-                                 sp.threedof_limit_state(limit_state, loop, controller))
+def _both_problems(example: str, controller: str, limit_state: str):
+    """The problem with the rebuilt building and with the old class, under one controller."""
+    out = []
+    for building in (rr.ShearBuilding, LegacyShearBuilding):
+        if example == "sdof":
+            loop = rr.ClosedLoop(building(1), sp.sdof_controller(controller), rr.Delay("tau"))
+            limit = sp.sdof_limit_state(limit_state, loop)
+            out.append(rr.ReliabilityProblem(sp.sdof_space(), limit))
+        else:
+            loop = rr.ClosedLoop(building(3), sp.threedof_controller(controller),
+                                 rr.Delay("tau"))
+            limit = sp.threedof_limit_state(limit_state, loop, controller)
+            out.append(rr.ReliabilityProblem(sp.threedof_space(), limit))
+    return out
 
 
-@pytest.mark.parametrize("key", [
-    pytest.param(k, marks=pytest.mark.slow) if k.startswith("3dof") and "rms" in k else k
-    for k in sorted(REFERENCE["betas"])])
-def test_shear_building_gives_the_betas_it_gave_before(key):
-    method = key.split("/")[3]
-    result = rr.analyze(_reference_problem(key), method, sample_check=0)
-    assert result.beta == pytest.approx(REFERENCE["betas"][key], rel=1e-9)
+CASES = [("sdof", c, ls) for c in sp.SDOF_CONTROLLERS for ls in sp.SDOF_LIMIT_STATES]
+CASES += [pytest.param("3dof", c, "stability", marks=pytest.mark.slow)
+          for c in ("state_feedback_g200", "accel_feedback_g200")]
+CASES += [pytest.param("3dof", "state_feedback_g200", "rms_displacement",
+                       marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("example, controller, limit_state", CASES)
+def test_shear_building_gives_the_betas_it_gave_before(example, controller, limit_state):
+    new, old = _both_problems(example, controller, limit_state)
+    for method in ("form", "sorm"):
+        a = rr.analyze(new, method, sample_check=0)
+        b = rr.analyze(old, method, sample_check=0)
+        assert a.beta == pytest.approx(b.beta, rel=1e-12, abs=1e-12), method
+        assert a.n_evaluations == b.n_evaluations
 
 
 @pytest.mark.parametrize("build, fragment", [

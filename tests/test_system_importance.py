@@ -152,3 +152,15 @@ def test_series_probability_is_the_series_systems_probability():
                 assert series_probability(b, a) == pytest.approx(full, rel=1e-14)
             else:  # SciPy's randomised multinormal integral: to its tolerance
                 assert abs(series_probability(b, a) - full) <= 1e-5 * full
+
+
+def test_the_series_integral_of_many_components_is_reproducible():
+    from robustrel.plugin import series_system
+
+    rng = np.random.default_rng(4)
+    alphas = rng.normal(size=(5, 6))
+    alphas /= np.linalg.norm(alphas, axis=1, keepdims=True)
+    betas = [2.2, 2.7, 3.1, 3.4, 2.9]
+    first = series_system(betas, list(alphas))
+    again = series_system(betas, list(alphas))
+    assert first.probability == again.probability  # Genz's QMC on one fixed stream
