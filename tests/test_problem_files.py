@@ -194,21 +194,14 @@ def _relative(a: rr.ReliabilityResult, b: rr.ReliabilityResult) -> float:
 
 @pytest.mark.slow  # 36 analyses of the three-story loops, about a minute
 def test_the_3dof_file_reproduces_the_builtin_form_and_sorm_answers():
-    """To 1e-9 relative, or, where the built-in analysis does not repeat itself to 1e-9 (the
-    accel_feedback_g200 RMS control search: two runs of the same problem object differ by
-    about 1e-9 in p), within ten times its own spread."""
+    """To 1e-9 relative in p and beta, every (controller, limit state, method)."""
     pf = rr.load_problem_file(THREEDOF_FILE)
     for (c, ls), problem in pf.problems.items():
         for method in ("form", "sorm"):
             ours = rr.analyze(problem, method, seed=pf.seed, sample_check=0)
             ref = rr.analyze(sp.threedof_problem(c, ls), method, seed=0, sample_check=0)
             assert ours.status == ref.status, (c, ls, method)
-            if _relative(ours, ref) <= 1e-9:
-                continue
-            again = rr.analyze(sp.threedof_problem(c, ls), method, seed=0, sample_check=0)
-            spread = _relative(again, ref)
-            assert _relative(ours, ref) <= 10 * spread, (c, ls, method, spread)
-            assert ours.beta == pytest.approx(ref.beta, rel=1e-9), (c, ls, method)
+            assert _relative(ours, ref) <= 1e-9, (c, ls, method)
 
 
 def test_check_prints_one_line_and_exits_0(capsys):
