@@ -381,8 +381,11 @@ class TrackedModes(LimitStateEvaluator):
 
     def describe(self, p: Batch, component: int) -> dict[str, Any]:
         """The eigenvalue of the component's cluster with the largest real part at one point,
-        its frequency and its mode shape (floor displacements, scaled to unit largest modulus,
-        phase of the largest set to zero)."""
+        its frequency and its mode shape: the eigenvector's entries at the structure's own map
+        of its coordinates (:attr:`~robustrel.Structure.mode_shape_states`: a
+        :class:`~robustrel.LinearStructure`'s degrees of freedom, an active mass driver's
+        included), scaled to unit largest modulus with the phase of the largest set to zero,
+        signed by the real part, with their labels (``mode_shape_labels``)."""
         A = self.loop.assemble(p).A[0]
         if not np.all(np.isfinite(A)):
             return {}
@@ -394,13 +397,16 @@ class TrackedModes(LimitStateEvaluator):
         lam_c = lam_t[members[np.argmax(lam_t[members].real)]]
         lam, V = np.linalg.eig(A)
         k = int(np.argmin(np.abs(lam - lam_c)))
-        n = self.loop.structure.n_states // 2
-        shape = V[:n, k]
-        shape = shape / shape[np.argmax(np.abs(shape))]
+        states = self.loop.structure.mode_shape_states  # the plant's states come first
+        shape = V[np.fromiter(states.values(), dtype=int, count=len(states)), k]
+        largest = shape[np.argmax(np.abs(shape))] if shape.size else 0.0
+        if largest != 0:
+            shape = shape / largest
         return {"eigenvalue": [float(lam[k].real), float(abs(lam[k].imag))],
                 "frequency_hz": float(abs(lam[k].imag) / (2 * np.pi)),
                 "mode_shape": [float(abs(v)) * (1.0 if np.real(v) >= 0 else -1.0)
-                               for v in shape]}
+                               for v in shape],
+                "mode_shape_labels": list(states)}
 
 
 def _mode_label(k: int, eigenvalues: np.ndarray) -> str:
