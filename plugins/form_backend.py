@@ -82,11 +82,13 @@ class FORMBackend(Backend):
         Extra starting points (along the coordinate axes of steepest descent) tried for a
         component whose search from the mean does not converge.
     screening_iterations : int
-        HL-RF iterations every candidate component gets before the others are known; a component
-        still unconverged then is pursued only if it may lie within ``window`` of the best point.
+        HL-RF iterations every candidate component gets in the screening (see Notes); a
+        component still unconverged then is pursued only if it may lie within ``window`` of the
+        best point.
     window : float
         Design points farther than ``beta_min + window`` are not pursued (their contribution to
-        the series system is below ``Phi(-beta_min - window) / Phi(-beta_min)``).
+        the series system is below ``Phi(-beta_min - window) / Phi(-beta_min)``; a point that
+        carries 1 % of the probability lies within 2.58 of ``beta_min``).
     n_directions : int or None
         Directions of the directional check run after the searches (the ``2 q`` coordinate
         half-axes first, then quasi-random ones), each probed at 0.95 times the best design
@@ -128,6 +130,21 @@ class FORMBackend(Backend):
         Crude points of the sample that checks the answer (and half as many around the design
         points), counted in ``n_evaluations``; 0 switches the check off (see
         :class:`~robustrel.plugin.Backend`).
+
+    Notes
+    -----
+    Which components are pursued (``docs/architecture.md``, "Which components are pursued"):
+    every distinct component is screened, none left out for its linearised index at the mean
+    (``-Re lambda / |grad Re lambda|`` for a stability limit state), which only ranks them.
+    The screening searches advance one iteration at a time, always the one whose tangent plane
+    is nearest the mean, so the nearest design point converges first and its index plus
+    ``window`` bounds all the others from then on.  A search is given up for that bound only
+    where the planes agree: an iterate beyond the bound with its plane beyond; a rejected first
+    trial at the bound's radius whose plane overshoots too; or the planes of two successive
+    iterates beyond it whose secant (plane index minus radius, against the radius) meets zero
+    beyond it, or which recede.  Planes seen from well inside the bound therefore never rule a
+    component out on their own; a design point carrying 1 % of the probability lies within
+    2.58 of the best, inside the window of 3 with a margin.
     """
 
     name = "form"

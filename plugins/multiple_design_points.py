@@ -27,7 +27,7 @@ from scipy import special
 
 from robustrel.plugin import standard_normal
 
-from .ihlrf import Search, find_design_point
+from .ihlrf import Search
 from .restart_strategies import same_point, sphere_directions
 from .search_context import SearchContext
 
@@ -295,9 +295,8 @@ def _search_from(ctx: SearchContext, j: int, start: np.ndarray, known: list[np.n
     """A search of component ``j`` from ``start``, stopped where it rejoins a known point or
     leaves the window."""
     g_s, J_s = ctx.gradient_at(start, j)
-    return find_design_point(ctx.problem, j, start, g_s, J_s, ctx.scale(j), ctx.search,
-                             fallback=False, avoid=known,
-                             abandon_beyond=best + ctx.strategy.window)
+    return ctx.search_from(j, start, g_s, J_s, fallback=False, avoid=known,
+                           limit=best + ctx.strategy.window)
 
 
 def _ranked(ctx: SearchContext, j: int, sc: Screen, centres: np.ndarray

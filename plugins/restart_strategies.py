@@ -201,9 +201,8 @@ def probe_restarts(ctx: SearchContext, axes: AxisBatch | None,
         # the lowest values near the design-point radius along the other half-axes
         for i in fresh[np.argsort(batch.g[fresh, j])][: ctx.strategy.n_probes]:
             start, g_start, J_start = batch.start(ctx, int(i), j)
-            s = find_design_point(ctx.problem, j, start, g_start, J_start, ctx.scale(j),
-                                  ctx.search, fallback=False, avoid=known,
-                                  abandon_beyond=best + window)
+            s = ctx.search_from(j, start, g_start, J_start, fallback=False, avoid=known,
+                                limit=best + window)
             new = s.converged and s.beta <= best + window and not any(
                 same_point(s.u, c) for c in known)
             report.append({"component": j, "start": start.tolist(), "beta": s.beta,
@@ -346,8 +345,8 @@ def nested_probes(ctx: SearchContext, search: InnerSearch) -> list[tuple[int, Se
             continue
         if J_start is None:
             g_start, J_start = ctx.gradient_at(start, j)
-        s = find_design_point(problem, j, start, g_start, J_start, ctx.scale(j), ctx.search,
-                              abandon_beyond=best + ctx.strategy.window, avoid=ctx.known(j))
+        s = ctx.search_from(j, start, g_start, J_start, limit=best + ctx.strategy.window,
+                            avoid=ctx.known(j))
         if s.abandoned:
             report.append({"probe_beta": float(np.linalg.norm(up)), "skipped": s.messages[-1]})
             continue
@@ -441,8 +440,8 @@ def directional_check(ctx: SearchContext, axes: AxisBatch | None) -> list[tuple[
         else:
             start = pts[i]
             g_s, J_s = ctx.gradient_at(start, j)
-        s = find_design_point(problem, j, start, g_s, J_s, ctx.scale(j), ctx.search,
-                              abandon_beyond=best + ctx.strategy.window, avoid=ctx.known(j))
+        s = ctx.search_from(j, start, g_s, J_s, limit=best + ctx.strategy.window,
+                            avoid=ctx.known(j))
         where = f"the limit state fails at |u| = {np.linalg.norm(pts[i]):.3g}"
         if s.abandoned:
             ctx.log.note(f"directional check: {where} for component {j}; the search from "

@@ -2,11 +2,12 @@
 
 A limit state with several components (a stability limit state: one per closed-loop mode) has a
 design point per component.  Each component's search starts at the mean (or, where it is flat
-there, one standard deviation out), ordered by the linearised index at the mean; a short
-screening run of every component comes first, and only those that may lie within the window of
-the best point are pursued with the full budget, the constrained fallback and axis restarts.
-Where the limit state offers untracked functions, a cheap pilot search first finds a failing
-point, which bounds the best index from the start.
+there, one standard deviation out); a short screening run of every component comes first, the
+runs stepped best first (the next iteration to the search whose tangent plane is nearest, at
+the mean the linearised index) under one bound, the best index so far plus the window; only
+those that may lie within that window are pursued with the full budget, the constrained
+fallback and axis restarts.  Where the limit state offers untracked functions, a cheap pilot
+search first finds a failing point, which bounds the best index from the start.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 from robustrel.plugin import ModelError, ReliabilityProblem
 
 from .ihlrf import Search, SearchOptions, find_design_point
-from .search_context import SearchContext
+from .search_context import SearchContext, SteppedSearch
 from .stopping_rules import checks
 
 __all__ = [
@@ -26,6 +27,7 @@ __all__ = [
     "component_searches",
     "pilot_search",
     "same_at_mean",
+    "screen",
 ]
 
 #: A search's start: the point, the component's value and gradient there.
@@ -233,12 +235,14 @@ def piloted(ctx: SearchContext, order: list[int], start: dict[int, Start],
 def component_searches(ctx: SearchContext, *, best: float = np.inf) -> None:
     """A design point per distinct component, added to ``ctx.found``.
 
-    Phase 1, screening: a short HL-RF run on every candidate component, nearest (linearised)
-    first, each stopped before it wanders beyond the window of the best point so far.  None is
-    skipped for its linearised index: the tangent plane at the mean can put a design point far
-    beyond where it is, so only the search itself rules a component out.  Phase 2: the
-    unconverged ones, nearest (tangent-plane estimate) first, resumed with the full budget,
-    the fallback and restarts along the axes of steepest descent.
+    Phase 1, screening (:func:`screen`): a short HL-RF run on every candidate component, the
+    runs stepped best first, each stopped before it wanders beyond the window of the best point
+    so far.  None is skipped for its linearised index: the tangent plane at the mean can put a
+    design point far beyond where it is, so only the search itself rules a component out, and
+    only where the planes of two iterates agree on it (:func:`~.search_context.far_verdict`).
+    Phase 2: the unconverged ones, nearest (tangent-plane estimate) first, resumed with the full
+    budget, the fallback and, unless their planes ruled them out, restarts along the axes of
+    steepest descent.
 
     Parameters
     ----------
@@ -256,15 +260,7 @@ def component_searches(ctx: SearchContext, *, best: float = np.inf) -> None:
             and problem.has_exact_gradient and problem.has_untracked_gradient
             and ctx.g0.min() > 0):
         best, order = piloted(ctx, order, start, best)
-    first: dict[int, Search] = {}
-    for j in order:
-        u_s, g_s, J_s = start[j]
-        s = find_design_point(problem, j, u_s, g_s, J_s, ctx.scale(j), ctx.search,
-                              max_iterations=strategy.screening_iterations, fallback=False,
-                              abandon_beyond=best + strategy.window)
-        first[j] = s
-        if s.converged:
-            best = min(best, s.beta)
+    first, best = screen(ctx, order, start, best)
     for j in sorted(first, key=lambda j: first[j].predicted_beta):
         s = _pursue(ctx, j, first[j], lin[j], best)
         if s is not None:
@@ -275,23 +271,72 @@ def component_searches(ctx: SearchContext, *, best: float = np.inf) -> None:
     ctx.log.g_mean = ctx.g0.tolist()
 
 
+def screen(ctx: SearchContext, order: list[int], start: dict[int, Start],
+           best: float) -> tuple[dict[int, Search], float]:
+    """Phase 1: every component's short search, best first, under one bound.
+
+    Every component is a search in progress (:class:`~.search_context.SteppedSearch`); the
+    next iteration always goes to the one whose current tangent plane puts its design point
+    nearest (at the mean, its linearised index: the least damped and fastest-moving modes of
+    a stability limit state first; ties in ``order``), so the nearest point converges early
+    and its index, plus the window, bounds every other search from then on.  A search ends
+    converged, outside the physical domain, stalled, when its planes put its design point
+    beyond the bound (:func:`~.search_context.far_verdict`), or after
+    ``screening_iterations``.  The order decides only when a search's turn comes, never
+    whether it has one.
+
+    Parameters
+    ----------
+    ctx : SearchContext
+        The search.
+    order : list of int
+        The components, in the order that breaks ties.
+    start : dict
+        Their starts.
+    best : float
+        The bound known so far.
+
+    Returns
+    -------
+    searches : dict component -> Search
+    best : float
+    """
+    budget, window = ctx.strategy.screening_iterations, ctx.strategy.window
+    runs = {j: SteppedSearch(ctx, j, *start[j]) for j in order}
+    rank = {j: i for i, j in enumerate(order)}
+    active = list(order)
+    first: dict[int, Search] = {}
+    while active:
+        j = min(active, key=lambda k: (runs[k].estimate, rank[k]))
+        run = runs[j]
+        run.step(best + window)
+        if run.finished or run.iterations >= budget:
+            active.remove(j)
+            first[j] = run.outcome()
+            if first[j].converged:
+                best = min(best, first[j].beta)
+    return {j: first[j] for j in order}, best
+
+
 def _pursue(ctx: SearchContext, j: int, s: Search, lin: float, best: float) -> Search | None:
     """Phase 2 for one screened component: its search as it is when converged, resumed when
     it may matter, None (with a message) when it cannot."""
     if s.converged:
         return s
-    window = ctx.strategy.window
     if s.outside or s.abandoned:
         ctx.log.note(f"component {j} ({ctx.label(j)}): not pursued: {s.messages[-1]}")
         return None
-    if s.predicted_beta > best + window:
+    window = ctx.strategy.window
+    if min(s.beta, s.predicted_beta) > best + window:  # beyond the window, and so its plane
         ctx.log.note(f"component {j} ({ctx.label(j)}): abandoned, its design point lies beyond "
                      f"beta = {s.predicted_beta:.3g} > {best:.3g} + {window:g}")
         return None
-    s = find_design_point(ctx.problem, j, s.u, s.g, s.grad, ctx.scale(j), ctx.search,
-                          abandon_beyond=best + window)
+    s = ctx.search_from(j, s.u, s.g, s.grad, limit=best + window)
     if s.converged:
         return s
+    if s.abandoned:  # its planes put the design point beyond the window
+        ctx.log.note(f"component {j} ({ctx.label(j)}): not pursued further: {s.messages[-1]}")
+        return None
     q = ctx.problem.n_random
     for axis in np.argsort(-np.abs(ctx.J0[j]))[: ctx.strategy.n_restarts]:
         u0 = np.zeros(q)
