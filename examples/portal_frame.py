@@ -43,36 +43,49 @@ def _column(ei: np.ndarray, h: float) -> np.ndarray:
     return ei[:, None, None] / h ** 3 * k
 
 
-def frame_stiffness(p: Mapping[str, np.ndarray]) -> np.ndarray:
-    """The condensed lateral stiffness (N, 3, 3) of a batch of bending stiffnesses.
+def frame_matrix(p: Mapping[str, np.ndarray], n: int = N) -> np.ndarray:
+    """The stiffness (N, 3n, 3n) of an n-story frame before condensation: sways ``0..n-1``, then
+    the rotations of the left and right joints of floor i at ``n + 2 i`` and ``n + 2 i + 1``.
 
     Parameters
     ----------
     p : mapping name -> (N,) array
-        The batch.
+        The batch (``EIc1..``, ``EIb1..``).
+    n : int
+        Stories.
     """
-    eic = np.column_stack([np.asarray(p[n], dtype=float) for n in COLUMNS])
-    eib = np.column_stack([np.asarray(p[n], dtype=float) for n in BEAMS])
-    n_samples = len(eic)
-    # degrees of freedom: sways 0..2, then the rotations of the left and right joint of floor i
-    # at 3 + 2 i and 4 + 2 i
-    K = np.zeros((n_samples, 3 * N, 3 * N))
-    for story in range(N):
+    eic = np.column_stack([np.asarray(p[f"EIc{i + 1}"], dtype=float) for i in range(n)])
+    eib = np.column_stack([np.asarray(p[f"EIb{i + 1}"], dtype=float) for i in range(n)])
+    K = np.zeros((len(eic), 3 * n, 3 * n))
+    for story in range(n):
         for side in (0, 1):
-            top_rot = 3 + 2 * story + side
-            bottom = [None, None] if story == 0 else [story - 1, 3 + 2 * (story - 1) + side]
+            top_rot = n + 2 * story + side
+            bottom = [None, None] if story == 0 else [story - 1, n + 2 * (story - 1) + side]
             dofs = [bottom[0], bottom[1], story, top_rot]
             ke = _column(eic[:, story], HEIGHT)
             for a, da in enumerate(dofs):
                 for b, db in enumerate(dofs):
                     if da is not None and db is not None:
                         K[:, da, db] += ke[:, a, b]
-        left, right = 3 + 2 * story, 4 + 2 * story
+        left, right = n + 2 * story, n + 2 * story + 1
         kb = eib[:, story] / SPAN
         K[:, left, left] += 4 * kb
         K[:, right, right] += 4 * kb
         K[:, left, right] += 2 * kb
         K[:, right, left] += 2 * kb
+    return K
+
+
+def frame_stiffness(p: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The condensed lateral stiffness (N, 3, 3) of a batch of bending stiffnesses: the joint
+    rotations carry no mass and are eliminated statically, ``K_uu - K_ut K_tt^-1 K_tu``.
+
+    Parameters
+    ----------
+    p : mapping name -> (N,) array
+        The batch.
+    """
+    K = frame_matrix(p, N)
     uu, tt = slice(0, N), slice(N, 3 * N)
     return K[:, uu, uu] - K[:, uu, tt] @ np.linalg.solve(K[:, tt, tt], K[:, tt, uu])
 
