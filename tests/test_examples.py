@@ -79,3 +79,24 @@ def test_amd_building_sorm_inside_importance_sampling(limit_state):
     assert sorm.status == "converged", sorm.messages
     assert sampled.status == "converged", sampled.messages
     assert lo <= sorm.failure_probability <= hi
+
+
+# ------------------------------------------------ frame with rotations kept, as a problem file
+def test_frame_file_states_the_element_stiffness_and_sorm_agrees_with_sampling():
+    frame = _module("portal_frame")
+    pf = rr.load_problem_file(EXAMPLES / "frame_rotations.toml")
+    problem = pf.problem("lqr", "drift")
+    structure = problem.limit_state.loop.structure
+    assert structure.n_dof == 6 and structure.mode_shape_states["joint 2R"] == 5
+    p = problem.space.as_mapping(problem.space.sample(20, np.random.default_rng(0))[1])
+    K = structure.second_order(p)[2]
+    # the expressions of the file are the element matrices summed joint by joint
+    np.testing.assert_allclose(K, frame.frame_matrix(p, 2), rtol=1e-12, atol=1e-9)
+    for name in ("stability", "drift"):
+        problem = pf.problem("lqr", name)
+        sorm = rr.analyze(problem, "sorm")
+        # +-4 % at 95 %: SORM is within 1 % of importance sampling at 0.5 % c.o.v. (6.91e-8)
+        sampled = rr.analyze(problem, "is", seed=0, target_cov=0.02)
+        assert sorm.status == "converged", sorm.messages
+        lo, hi = sampled.ci
+        assert lo <= sorm.failure_probability <= hi, (name, sorm.failure_probability, lo, hi)
