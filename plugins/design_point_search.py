@@ -3,14 +3,18 @@
 :func:`search_design_points` runs, on one :class:`~.search_context.SearchContext`, the
 per-component searches (with the pilot), then the screen for further design points of one
 function, the saddle restarts, the probe restarts, the nested probes and the directional
-check, each adding the design points it finds.
+check, each adding the design points it finds; in a terminal a progress bar names the strategy
+running and the evaluations so far (``robustrel.plugin.progress``).
 """
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Callable
+
 import numpy as np
 
-from robustrel.plugin import ReliabilityProblem
+from robustrel.plugin import ReliabilityProblem, progress
 
 from .ihlrf import Search, SearchOptions
 from .multiple_design_points import multiple_design_points
@@ -27,6 +31,28 @@ from .search_context import SearchContext, StrategyOptions
 from .search_strategies import component_searches
 
 __all__ = ["search_design_points"]
+
+
+class _NoBar:
+    """The bar of a nested search: none (it runs inside a step of the outer search's)."""
+
+    def describe(self, text: str) -> None:
+        """Nothing to label.
+
+        Parameters
+        ----------
+        text : str
+            Ignored.
+        """
+
+    def update(self, n: float = 1) -> None:
+        """Nothing to advance.
+
+        Parameters
+        ----------
+        n : float
+            Ignored.
+        """
 
 
 def _nested_search(search: SearchOptions) -> InnerSearch:
@@ -58,11 +84,30 @@ def search_design_points(problem: ReliabilityProblem, search: SearchOptions,
     SearchContext
         With every search kept (``found``) and the log of what was done.
     """
-    ctx = SearchContext.at_mean(problem, search, strategy)
-    component_searches(ctx, best=best)
-    ctx.found += multiple_design_points(ctx)
-    if strategy.saddle_check:
-        ctx.found += saddle_restarts(ctx)
+    # a bar for the outer search only (a nested search runs inside one of its steps)
+    bars = (progress(6, "FORM", unit="strategy") if np.isinf(best)
+            else contextlib.nullcontext(_NoBar()))
+    with bars as bar:
+        def step(name: str) -> None:
+            bar.describe(f"FORM: {name} ({problem.n_evaluations} evaluations)")
+            bar.update(1)
+
+        ctx = SearchContext.at_mean(problem, search, strategy)
+        bar.describe("FORM: component searches")
+        component_searches(ctx, best=best)
+        step("several points of one function")
+        ctx.found += multiple_design_points(ctx)
+        step("saddle restarts")
+        if strategy.saddle_check:
+            ctx.found += saddle_restarts(ctx)
+        step("axis probes")
+        _restarts(ctx, problem, search, strategy, step)
+    return ctx
+
+
+def _restarts(ctx: SearchContext, problem: ReliabilityProblem, search: SearchOptions,
+              strategy: StrategyOptions, step: Callable[[str], None]) -> None:
+    """The probe restarts, the nested probes and the directional check."""
     screened = {r["component"] for r in ctx.log.multiple_points or ()}
     q_big = problem.n_random > AXES_MAX
     directional = (strategy.n_directions is None and not q_big) or bool(strategy.n_directions)
@@ -75,8 +120,10 @@ def search_design_points(problem: ReliabilityProblem, search: SearchOptions,
             else None)
     if strategy.n_probes:  # the screen's half-axes cover the probes of its components
         ctx.found += probe_restarts(ctx, axes, skip=screened)
+    step("nested probes")
     if strategy.use_nested:
         ctx.found += nested_probes(ctx, _nested_search(search))
+    step("directional check")
     if directional:
         ctx.found += directional_check(ctx, axes)
-    return ctx
+    step("done")

@@ -257,3 +257,14 @@ def test_the_amd_example_shows_its_progress_in_a_terminal():
     assert "is:" in terminal and "sample" in terminal  # importance sampling's own bar
     assert out.startswith("== stability ==") and "\r" not in out
     assert out.count("converged") == 3
+
+
+@pytest.mark.slow  # a command-line subprocess
+def test_forms_searches_show_their_progress_in_a_terminal():
+    out, terminal, code = _in_a_terminal(
+        _command(ROOT / "examples" / "frame_rotations.toml", "--backends", "form"), _env(),
+        timeout=300)
+    assert code == 0, terminal
+    assert "FORM: component searches" in terminal and "FORM: axis probes" in terminal
+    assert "evaluations" in terminal and "strategy" in terminal
+    assert out.startswith("== stability ==") and "FORM:" not in out
