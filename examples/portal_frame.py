@@ -140,7 +140,7 @@ def main(methods: tuple[str, ...] = ("form", "sorm")) -> dict[str, rr.Reliabilit
     out = {}
     for name, problem in problems().items():
         for method in methods:
-            result = rr.analyze(problem, method)
+            result = rr.analyze(problem, method, seed=0)
             out[f"{name}/{method}"] = result
             print(f"{name:10s} {method:5s} p = {result.failure_probability:.4g}  "
                   f"beta = {result.beta:.4f}  {result.status}  "

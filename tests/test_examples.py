@@ -41,9 +41,11 @@ def test_portal_frame_with_rigid_beams_is_the_shear_building():
 
 def test_portal_frame_sorm_inside_importance_sampling():
     frame = _module("portal_frame")
-    results = frame.main(("sorm", "is"))
-    for name in ("stability", "drift"):
-        sorm, sampled = results[f"{name}/sorm"], results[f"{name}/is"]
+    results = frame.main(("sorm",))
+    for name, problem in frame.problems().items():
+        sorm = results[f"{name}/sorm"]
+        # +-4 % at 95 % (IS at 1 % c.o.v.: stability 3.481e-5, drift 9.221e-5)
+        sampled = rr.analyze(problem, "is", seed=0, target_cov=0.02)
         assert sorm.status == "converged", sorm.messages
         lo, hi = sampled.ci
         assert lo <= sorm.failure_probability <= hi, (name, sorm.failure_probability, lo, hi)
