@@ -17,7 +17,7 @@ from ._parameters import ParameterSpace
 from ._response import rms
 from .errors import ModelError
 
-__all__ = ["monte_carlo_rms", "plot_cdfs"]
+__all__ = ["cdf_label", "monte_carlo_rms", "plot_cdfs"]
 
 
 def monte_carlo_rms(loop: ClosedLoop, space: ParameterSpace, output: str, *, n_samples: int,
@@ -30,9 +30,44 @@ def monte_carlo_rms(loop: ClosedLoop, space: ParameterSpace, output: str, *, n_s
     return np.sort(values)
 
 
+def cdf_label(label: str, values: Any, infinite: str = "unstable, RMS infinite") -> str:
+    """``label``, followed where some values are not finite by where its CDF stops and why.
+
+    Parameters
+    ----------
+    label : str
+        The curve's name.
+    values : array_like
+        Its sample.
+    infinite : str
+        What a non-finite value means.
+    """
+    v = np.asarray(values, dtype=float)
+    n_inf = int(np.count_nonzero(~np.isfinite(v)))
+    if not n_inf:
+        return label
+    top = 1.0 - n_inf / v.size
+    return f"{label} (stops at {top:.3g}: {100 * n_inf / v.size:.2g} % {infinite})"
+
+
 def plot_cdfs(samples: Mapping[str, np.ndarray], path: str | Path, *, xlabel: str, title: str,
               xlim: Sequence[float] | None = None) -> Path:
-    """Empirical CDFs of several samples on one axis, written as a PNG file."""
+    """Empirical CDFs of several samples on one axis, written as a PNG file.
+
+    A sample with infinite values (unstable systems, whose RMS is infinite) has a curve that
+    stops below 1; its legend entry says where and why.
+
+    Parameters
+    ----------
+    samples : mapping label -> array_like
+        The samples, one curve each.
+    path : str or Path
+        The PNG file.
+    xlabel, title : str
+        The axis label and the title.
+    xlim : (float, float), optional
+        The horizontal range.
+    """
     try:
         import matplotlib
 
@@ -45,14 +80,14 @@ def plot_cdfs(samples: Mapping[str, np.ndarray], path: str | Path, *, xlabel: st
     fig, ax = plt.subplots(figsize=(6, 4.2))
     for label, values in samples.items():
         v = np.sort(np.asarray(values, dtype=float))
-        ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post", label=label)
+        ax.step(v, np.arange(1, len(v) + 1) / len(v), where="post", label=cdf_label(label, v))
     ax.set_xlabel(xlabel)
     ax.set_ylabel("cumulative probability")
     if xlim is not None:
         ax.set_xlim(*xlim)
     ax.set_ylim(0, 1)
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8, loc="lower right")
     ax.set_title(title)
     fig.tight_layout()
     atomic_save(path, lambda fh: fig.savefig(fh, format="png", dpi=120))

@@ -102,6 +102,9 @@ class DesignPoint:
         False when x lies outside the physical domain of the model (e.g. a negative mass).
     details : mapping
         Anything else the back-end wants a reader to see (curvatures, mode frequency, ...).
+    names : tuple of str
+        Names of the parameters in the order of ``x`` (empty in records written without them);
+        :attr:`coordinates` pairs them with ``x``.
     """
 
     u: np.ndarray
@@ -117,6 +120,7 @@ class DesignPoint:
     converged: bool = True
     physical: bool = True
     details: Mapping[str, Any] = field(default_factory=dict)
+    names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("u", "x", "alpha"):
@@ -124,6 +128,34 @@ class DesignPoint:
         object.__setattr__(self, "importance", _frozen_mapping(self.importance))
         object.__setattr__(self, "details", _frozen_mapping(self.details))
         object.__setattr__(self, "beta", float(self.beta))
+        names = (self.names,) if isinstance(self.names, str) else self.names
+        object.__setattr__(self, "names", tuple(str(n) for n in names))
+        if self.names and len(self.names) != self.x.size:
+            raise ResultError(f"design point: {len(self.names)} names {self.names} for "
+                              f"{self.x.size} physical coordinates x; give one name per entry")
+
+    def __repr__(self) -> str:
+        return (f"DesignPoint(component={self.component}, label={self.label!r}, "
+                f"beta={self.beta:.4f}, converged={self.converged})")
+
+    @property
+    def coordinates(self) -> dict[str, float]:
+        """Physical coordinates ``x`` by parameter name (``x[i]`` where names are unknown)."""
+        names = self.names or _names_of(self.importance, self.x.size, "x")
+        return dict(zip(names, map(float, self.x), strict=True))
+
+    @property
+    def standard_coordinates(self) -> dict[str, float]:
+        """Standard normal coordinates ``u`` by random parameter name."""
+        return dict(zip(_names_of(self.importance, self.u.size, "u"), map(float, self.u),
+                        strict=True))
+
+    def describe(self) -> str:
+        """Several lines: where the point lies (by name), its importance factors and the
+        details' scalar values (long arrays such as gradients and Hessians only by name)."""
+        from ._result_text import describe_point
+
+        return describe_point(self)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary."""
@@ -131,7 +163,13 @@ class DesignPoint:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> DesignPoint:
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict` (a record without ``names`` gets none).
+
+        Parameters
+        ----------
+        d : mapping
+            A record as :meth:`to_dict` writes it.
+        """
         kw = dict(d)
         for k in ("beta", "probability", "residual", "alignment"):
             if k in kw:
@@ -224,6 +262,19 @@ class ReliabilityResult:
         object.__setattr__(self, "log_probability", _log_probability(self))
         _validate(self)
 
+    def __repr__(self) -> str:
+        return (f"ReliabilityResult(method={self.method!r}, p={self.failure_probability:.3e}, "
+                f"beta={self.beta:.4f}, status={self.status!r}, "
+                f"evaluations={self.n_evaluations})")
+
+    def describe(self) -> str:
+        """The whole answer on several lines: interval, cost, importance factors, design
+        points with named coordinates, approximations, messages and the diagnostics' keys
+        (no gradients or Hessians)."""
+        from ._result_text import describe_result
+
+        return describe_result(self)
+
     @property
     def method_evaluations(self) -> int:
         """Evaluations of the method itself: ``n_evaluations`` without those of the checks
@@ -313,13 +364,17 @@ class ReliabilityResult:
         return cls.from_dict(data)
 
     def to_dataframe(self) -> Any:
-        """Design points as a pandas DataFrame (pandas is imported only here)."""
+        """Design points as a pandas DataFrame, one row each: component, label, beta,
+        probability, converged, then ``x_<name>`` coordinates and ``importance_<name>``
+        factors (pandas, extra ``pandas``, is imported only here)."""
         import pandas as pd
 
         rows = []
         for dp in self.design_points:
-            row = {"component": dp.component, "label": dp.label, "beta": dp.beta,
-                   "probability": dp.probability}
+            row: dict[str, Any] = {"component": dp.component, "label": dp.label,
+                                   "beta": dp.beta, "probability": dp.probability,
+                                   "converged": dp.converged}
+            row.update({f"x_{k}": v for k, v in dp.coordinates.items()})
             row.update({f"importance_{k}": v for k, v in dp.importance.items()})
             rows.append(row)
         return pd.DataFrame(rows)
@@ -357,6 +412,13 @@ def _check_fields(r: ReliabilityResult) -> None:
     if r.seed is not None and not (isinstance(r.seed, numbers.Integral)
                                    and not isinstance(r.seed, bool | np.bool_)):
         raise ResultError(f"{where}: seed is {_short(r.seed)}; it must be an integer or None")
+
+
+def _names_of(importance: Mapping[str, float], n: int, letter: str) -> tuple[str, ...]:
+    """The random parameters' names (the keys of ``importance``) where there are ``n`` of
+    them, else ``letter[i]``."""
+    names = tuple(importance)
+    return names if len(names) == n else tuple(f"{letter}[{i}]" for i in range(n))
 
 
 def _short(v: Any, limit: int = 80) -> str:

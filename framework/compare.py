@@ -23,7 +23,7 @@ from ._results import ReliabilityResult
 from .errors import AnalysisError, RobustrelError
 from .registry import get_registry
 
-__all__ = ["ComparisonInterrupted", "ComparisonRow", "agreement", "compare"]
+__all__ = ["ComparisonInterrupted", "ComparisonRow", "agreement", "compare", "to_dataframe"]
 
 #: Relative tolerance on beta for back-ends that do not sample (FORM, SORM, surrogates).
 BETA_TOLERANCE = 0.03
@@ -280,3 +280,28 @@ def sampling_notes(rows: Sequence[ComparisonRow]) -> list[str]:
                 f"[{lo:.3g}, {hi:.3g}], and not with the consensus: the design-point methods "
                 "may miss part of the failure domain (e.g. a second design point)")
     return notes
+
+
+def to_dataframe(rows: Sequence[ComparisonRow]) -> Any:
+    """The rows as a pandas DataFrame, one row each: the case's labels, then backend, method,
+    status, probability, beta, ci_low, ci_high, n_evaluations, wall_s, agrees and message
+    (missing numbers are NaN; pandas, extra ``pandas``, is imported only here).
+
+    Parameters
+    ----------
+    rows : sequence of ComparisonRow
+        The rows of :func:`compare`.
+    """
+    import pandas as pd
+
+    columns = ["backend", "method", "status", "probability", "beta", "ci_low", "ci_high",
+               "n_evaluations", "wall_s", "agrees", "message"]
+    cases = list(dict.fromkeys(k for r in rows for k in r.case))
+    records = []
+    for r in rows:
+        rec: dict[str, Any] = {k: r.case.get(k, "") for k in cases}
+        rec.update({c: getattr(r, c) for c in columns})
+        for c in ("probability", "beta", "ci_low", "ci_high", "n_evaluations"):
+            rec[c] = math.nan if rec[c] is None else rec[c]
+        records.append(rec)
+    return pd.DataFrame(records, columns=cases + columns)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import math
 import re
+import shutil
+import textwrap
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -35,6 +37,9 @@ def _ci(row: ComparisonRow) -> str:
     return f"[{_num(row.ci_low, 3)}, {_num(row.ci_high, 3)}]"
 
 
+#: Narrowest message column of :func:`format_rows`, however narrow the terminal.
+MIN_MESSAGE_WIDTH = 30
+
 _COLUMNS = ("backend", "method", "probability", "beta", "95% interval", "evaluations",
             "wall s", "status", "agrees", "message")
 
@@ -45,31 +50,50 @@ def _cells(row: ComparisonRow) -> list[str]:
             row.status, "yes" if row.agrees else "NO", row.message]
 
 
-def format_rows(rows: Sequence[ComparisonRow], *, message_width: int = 70) -> str:
-    """Terminal tables, one per case.
+def format_rows(rows: Sequence[ComparisonRow], *, width: int | None = None) -> str:
+    """Terminal tables, one per case; long messages wrap onto continuation lines.
 
     Parameters
     ----------
     rows : sequence of ComparisonRow
         The rows of :func:`~robustrel.compare.compare`.
-    message_width : int
-        Width at which messages are cut.
+    width : int, optional
+        Width of the table in characters (the terminal's by default).  The message column takes
+        what the other columns leave and wraps there; where that is under
+        :data:`MIN_MESSAGE_WIDTH`, each message goes under its row, indented, wrapped to the
+        width.  Nothing is cut.
     """
+    width = shutil.get_terminal_size().columns if width is None else int(width)
     out: list[str] = []
     for key in dict.fromkeys(_case_key(r) for r in rows):
         group = [r for r in rows if _case_key(r) == key]
         table = [list(_COLUMNS)] + [_cells(r) for r in group]
-        for t in table[1:]:
-            t[-1] = t[-1][:message_width]
-        widths = [max(len(t[i]) for t in table) for i in range(len(_COLUMNS))]
+        widths = [max(len(t[i]) for t in table) for i in range(len(_COLUMNS) - 1)]
+        fixed = sum(widths) + 2 * len(widths)
+        beside = width - fixed >= MIN_MESSAGE_WIDTH
         out.append(f"\n== {key} ==")
-        for t in table:
-            out.append("  ".join(c.ljust(w) for c, w in zip(t, widths, strict=True)).rstrip())
+        for k, t in enumerate(table):
+            line = "  ".join(c.ljust(w) for c, w in zip(t[:-1], widths, strict=True))
+            if k == 0 and not beside:
+                out.append(line.rstrip())
+                continue
+            pieces = _wrap(t[-1], width - fixed if beside else max(width - 4, 20))
+            if beside:
+                out.append(f"{line}  {pieces[0]}".rstrip() if pieces else line.rstrip())
+                out += [" " * fixed + piece for piece in pieces[1:]]
+            else:
+                out += [line.rstrip()] + ["    " + piece for piece in pieces]
         flagged = [r.backend for r in group if not r.agrees]
         if flagged:
             out.append(f"disagreeing or untrusted: {', '.join(flagged)}")
         out += [f"note: {n}" for n in sampling_notes(group)]
     return "\n".join(out).lstrip("\n")
+
+
+def _wrap(text: str, width: int) -> list[str]:
+    """``text`` in lines of at most ``width`` characters (a longer word on a line of its own,
+    whole)."""
+    return textwrap.wrap(text, width, break_on_hyphens=False, break_long_words=False)
 
 
 def write_json(rows: Sequence[ComparisonRow], path: str | Path) -> None:

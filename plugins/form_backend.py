@@ -265,7 +265,8 @@ class FORMBackend(Backend):
             label=label, probability=float(standard_normal.sf(beta)), residual=s.residual,
             alignment=s.alignment, converged=s.converged, physical=bool(ok[0]),
             details={"iterations": s.iterations, "search": s.method,
-                     "gradient": s.grad.tolist(), **problem.describe(s.u, j)})
+                     "gradient": s.grad.tolist(), **problem.describe(s.u, j)},
+            names=problem.space.names)
 
     def status(self, points: list[DesignPoint]) -> str:
         """``converged`` when every design point within the window of the nearest converged,

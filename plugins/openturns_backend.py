@@ -198,7 +198,7 @@ class OpenTURNSFORM(CheckedOptions, Backend):
                 "solver": self.solver, "iterations": int(opt.getIterationNumber()),
                 "solver_calls": int(opt.getCallsNumber()),
                 "solver_status": opt.getStatusMessage(),
-            })
+            }, names=problem.space.names)
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         self.validate_options()  # again: an option may have been changed since construction
