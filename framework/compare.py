@@ -23,12 +23,18 @@ from ._results import ReliabilityResult
 from .errors import AnalysisError, RobustrelError
 from .registry import get_registry
 
-__all__ = ["ComparisonInterrupted", "ComparisonRow", "agreement", "compare", "to_dataframe"]
+__all__ = ["AGREEMENT_CLASSES", "ComparisonInterrupted", "ComparisonRow", "agreement",
+           "agreement_class", "compare", "to_dataframe"]
 
 #: Relative tolerance on beta for back-ends that do not sample (FORM, SORM, surrogates).
 BETA_TOLERANCE = 0.03
 #: Relative tolerance on p for sampling back-ends whose interval misses the consensus.
 SAMPLING_TOLERANCE = 0.10
+#: How a row stands against the consensus: it agrees; its sampled interval holds the consensus
+#: but the answer did not reach its own precision (more samples would tell); it disagrees (a
+#: converged answer off the consensus, or an untrusted one that does not hold it); it failed
+#: (an error, or no answer).
+AGREEMENT_CLASSES = ("agrees", "consistent but underpowered", "disagrees", "failed")
 
 
 @dataclass(frozen=True)
@@ -55,6 +61,8 @@ class ComparisonRow:
         Why not, or what went wrong.
     result : ReliabilityResult or None
         The whole result.
+    agreement : str
+        Its class in :data:`AGREEMENT_CLASSES` (from ``agrees`` and ``status`` when not given).
     """
 
     case: Mapping[str, str]
@@ -70,6 +78,16 @@ class ComparisonRow:
     agrees: bool
     message: str
     result: ReliabilityResult | None = field(default=None, repr=False, compare=False)
+    agreement: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.agreement:  # a row built without its class: from its flag and status
+            kind = ("failed" if self.status in ("error", "failed")
+                    else "agrees" if self.agrees else "disagrees")
+            object.__setattr__(self, "agreement", kind)
+        if self.agreement not in AGREEMENT_CLASSES:
+            raise ValueError(f"agreement must be one of {AGREEMENT_CLASSES}, got "
+                             f"{self.agreement!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON record (case keys first)."""
@@ -86,7 +104,7 @@ class ComparisonRow:
                  probability=num(self.probability), beta=num(self.beta),
                  ci_low=num(self.ci_low), ci_high=num(self.ci_high),
                  n_evaluations=self.n_evaluations, wall_s=round(self.wall_s, 4),
-                 agrees=self.agrees, message=self.message)
+                 agrees=self.agrees, agreement=self.agreement, message=self.message)
         return d
 
 
@@ -125,6 +143,36 @@ def agreement(result: ReliabilityResult, reference: ReliabilityResult) -> tuple[
     if abs(result.beta - b) <= BETA_TOLERANCE * abs(b):
         return True, ""
     return False, f"beta = {result.beta:.4g} differs from the consensus {b:.4g} by > 3 %"
+
+
+def agreement_class(result: ReliabilityResult, reference: ReliabilityResult | None
+                    ) -> tuple[str, str]:
+    """The class of :data:`AGREEMENT_CLASSES` of ``result`` against ``reference``, and why.
+
+    A sampled answer whose interval holds the consensus never ``disagrees``: converged, it
+    ``agrees``; short of its own precision (its status not ``converged``), it is ``consistent
+    but underpowered``.
+
+    Parameters
+    ----------
+    result : ReliabilityResult
+        The answer judged.
+    reference : ReliabilityResult or None
+        The consensus (None when no back-end gave a converged answer).
+    """
+    if result.status == "failed" or not math.isfinite(result.failure_probability):
+        return "failed", f"status {result.status}"
+    if reference is None:
+        return "disagrees", "no converged answer to compare with"
+    agrees, why = agreement(result, reference)
+    if agrees:
+        return "agrees", ""
+    p = reference.failure_probability
+    if result.ci is not None and result.ci[0] <= p <= result.ci[1]:
+        return "consistent but underpowered", (
+            f"its interval [{result.ci[0]:.3g}, {result.ci[1]:.3g}] holds the consensus "
+            f"{p:.4g}, but it is {result.status}: more samples would tell")
+    return "disagrees", why
 
 
 def _consensus(results: Mapping[str, ReliabilityResult],
@@ -241,10 +289,8 @@ def _rows(order: Sequence[str], results: Mapping[str, ReliabilityResult],
                 wall_s=wall, agrees=False, message=f"{kind}: {text}"))
             continue
         r = results[name]
-        if ref is None:
-            agrees, why = False, "no converged answer to compare with"
-        else:
-            agrees, why = agreement(r, ref)
+        kind, why = agreement_class(r, ref)
+        agrees = kind == "agrees"
         notes = [why] if why else []
         if not agrees or r.status != "converged":
             notes += list(r.messages[-2:])
@@ -253,7 +299,7 @@ def _rows(order: Sequence[str], results: Mapping[str, ReliabilityResult],
             probability=r.failure_probability, beta=r.beta,
             ci_low=None if r.ci is None else r.ci[0], ci_high=None if r.ci is None else r.ci[1],
             n_evaluations=r.n_evaluations, wall_s=r.elapsed_s, agrees=agrees,
-            message="; ".join(notes), result=r))
+            message="; ".join(notes), result=r, agreement=kind))
     return rows
 
 
@@ -284,7 +330,8 @@ def sampling_notes(rows: Sequence[ComparisonRow]) -> list[str]:
 
 def to_dataframe(rows: Sequence[ComparisonRow]) -> Any:
     """The rows as a pandas DataFrame, one row each: the case's labels, then backend, method,
-    status, probability, beta, ci_low, ci_high, n_evaluations, wall_s, agrees and message
+    status, probability, beta, ci_low, ci_high, n_evaluations, wall_s, agrees, agreement and
+    message
     (missing numbers are NaN; pandas, extra ``pandas``, is imported only here).
 
     Parameters
@@ -295,7 +342,7 @@ def to_dataframe(rows: Sequence[ComparisonRow]) -> Any:
     import pandas as pd
 
     columns = ["backend", "method", "status", "probability", "beta", "ci_low", "ci_high",
-               "n_evaluations", "wall_s", "agrees", "message"]
+               "n_evaluations", "wall_s", "agrees", "agreement", "message"]
     cases = list(dict.fromkeys(k for r in rows for k in r.case))
     records = []
     for r in rows:

@@ -41,13 +41,13 @@ def _ci(row: ComparisonRow) -> str:
 MIN_MESSAGE_WIDTH = 30
 
 _COLUMNS = ("backend", "method", "probability", "beta", "95% interval", "evaluations",
-            "wall s", "status", "agrees", "message")
+            "wall s", "status", "agreement", "message")
 
 
 def _cells(row: ComparisonRow) -> list[str]:
     return [row.backend, row.method or "-", _num(row.probability), _num(row.beta), _ci(row),
             "-" if row.n_evaluations is None else str(row.n_evaluations), f"{row.wall_s:.2f}",
-            row.status, "yes" if row.agrees else "NO", row.message]
+            row.status, row.agreement, row.message]
 
 
 def format_rows(rows: Sequence[ComparisonRow], *, width: int | None = None) -> str:
@@ -83,9 +83,13 @@ def format_rows(rows: Sequence[ComparisonRow], *, width: int | None = None) -> s
                 out += [" " * fixed + piece for piece in pieces[1:]]
             else:
                 out += [line.rstrip()] + ["    " + piece for piece in pieces]
-        flagged = [r.backend for r in group if not r.agrees]
+        flagged = [r.backend for r in group if r.agreement in ("disagrees", "failed")]
         if flagged:
-            out.append(f"disagreeing or untrusted: {', '.join(flagged)}")
+            out.append(f"disagreeing or failed: {', '.join(flagged)}")
+        under = [r.backend for r in group if r.agreement == "consistent but underpowered"]
+        if under:
+            out.append(f"consistent but underpowered (more samples would tell): "
+                       f"{', '.join(under)}")
         out += [f"note: {n}" for n in sampling_notes(group)]
     return "\n".join(out).lstrip("\n")
 
@@ -183,20 +187,22 @@ def write_markdown(rows: Sequence[ComparisonRow], path: str | Path, *,
     folder.mkdir(parents=True, exist_ok=True)
     written = [path]
     lines = [f"# {title}", "",
-             "Every back-end answered the same question; `agrees` compares it with the "
-             "consensus (the in-house SORM where it converged): within 3 % in beta (a FORM "
-             "answer against the consensus' own FORM index: the FORM-to-SORM step is "
-             "curvature), or, for sampling, the consensus inside the 95 % interval or within "
-             "10 %. A back-end that is not converged, or says it cannot be trusted, does not "
-             "agree.", ""]
+             "Every back-end answered the same question; `agreement` compares it with the "
+             "consensus (the in-house SORM where it converged). It `agrees` within 3 % in "
+             "beta (a FORM answer against the consensus' own FORM index: the FORM-to-SORM step "
+             "is curvature), or, for sampling, with the consensus inside the 95 % interval or "
+             "within 10 %. A sampled answer whose interval holds the consensus but which did "
+             "not reach its own precision is `consistent but underpowered`; an answer off the "
+             "consensus, or untrusted without an interval holding it, `disagrees`; an error "
+             "or no answer `failed`.", ""]
     for key in dict.fromkeys(_case_key(r) for r in rows):
         group = [r for r in rows if _case_key(r) == key]
         lines += [f"## {key}", "", "| " + " | ".join(_COLUMNS) + " |",
                   "|" + "---|" * len(_COLUMNS)]
         for r in group:
             cells = [c.replace("|", "\\|") for c in _cells(r)]
-            if not r.agrees:
-                cells[8] = "**NO**"
+            if r.agreement in ("disagrees", "failed"):
+                cells[8] = f"**{r.agreement}**"
             lines.append("| " + " | ".join(cells) + " |")
         notes = sampling_notes(group)
         if notes:

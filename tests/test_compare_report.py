@@ -17,7 +17,7 @@ from robustrel.plugin import Backend, Capabilities
 from robustrel.report import format_rows, write_json, write_markdown
 
 FIELDS = {"controller", "limit_state", "backend", "method", "status", "probability", "beta",
-          "ci_low", "ci_high", "n_evaluations", "wall_s", "agrees", "message"}
+          "ci_low", "ci_high", "n_evaluations", "wall_s", "agrees", "agreement", "message"}
 
 
 class Explodes(Backend):
@@ -51,6 +51,13 @@ def test_compare_keeps_every_row_and_flags_honestly(tmp_path):
     # p ~ 6e-5 is far below what 20,000 crude samples resolve: out of budget, not agreeing
     assert by["mcs"].status == "not_converged" and not by["mcs"].agrees
     assert "out of budget" in by["mcs"].message
+    # ... but its interval holds the consensus: underpowered, not a disagreement
+    lo, hi = by["mcs"].ci_low, by["mcs"].ci_high
+    assert lo <= by["sorm"].probability <= hi
+    assert by["mcs"].agreement == "consistent but underpowered"
+    assert "holds the consensus" in by["mcs"].message
+    assert by["explodes"].agreement == "failed"
+    assert {by[b].agreement for b in ("sorm", "form", "is")} == {"agrees"}
     out = tmp_path / "rows.json"
     write_json(rows, out)
     data = json.loads(out.read_text())
@@ -60,7 +67,7 @@ def test_compare_keeps_every_row_and_flags_honestly(tmp_path):
     assert "phase / stability" in text and "explodes" in text
     files = write_markdown(rows, tmp_path / "report.md")
     md = (tmp_path / "report.md").read_text()
-    assert "| sorm |" in md and "**NO**" in md
+    assert "| sorm |" in md and "**failed**" in md and "consistent but underpowered" in md
     pytest.importorskip("matplotlib")
     assert any(f.suffix == ".png" and f.stat().st_size > 1000 for f in files)
 
@@ -103,3 +110,24 @@ def test_asking_for_a_missing_capability_is_a_clear_error():
         robustrel.analyze(problem, "form", require=["speed"])
     res = robustrel.analyze(problem, "form", require=["design_point", "importance_factors"])
     assert res.design_points
+
+
+def test_a_sampled_answer_holding_the_consensus_is_never_marked_disagrees():
+    from robustrel.compare import agreement_class
+
+    reference = robustrel.analyze(sp.sdof_problem("lqr", "stability"), "sorm", sample_check=0)
+    p = reference.failure_probability
+    # crude Monte Carlo far short of its precision: its wide interval holds the consensus
+    short = robustrel.analyze(sp.sdof_problem("lqr", "stability"), "mcs", seed=3,
+                              max_samples=3000, batch_size=3000)
+    assert short.status == "not_converged" and short.ci[0] <= p <= short.ci[1]
+    assert agreement_class(short, reference)[0] == "consistent but underpowered"
+    # an interval that excludes the consensus disagrees, whatever its status
+    far = robustrel.analyze(sp.sdof_problem("phase", "stability"), "mcs", seed=3,
+                            max_samples=3000, batch_size=3000)
+    shifted = robustrel.analyze(sp.sdof_problem("lqr", "rms_displacement"), "sorm",
+                                sample_check=0)
+    assert not far.ci[0] <= shifted.failure_probability <= far.ci[1]
+    assert agreement_class(far, shifted)[0] == "disagrees"
+    assert agreement_class(reference, None) == ("disagrees", "no converged answer to compare "
+                                                              "with")

@@ -105,7 +105,7 @@ def test_comparison_to_dataframe():
     frame = to_dataframe(rows)
     assert list(frame.columns) == ["controller", "limit_state", "backend", "method", "status",
                                    "probability", "beta", "ci_low", "ci_high", "n_evaluations",
-                                   "wall_s", "agrees", "message"]
+                                   "wall_s", "agrees", "agreement", "message"]
     assert list(frame["backend"]) == ["sorm", "mcs"] and math.isnan(frame["beta"].iloc[1])
     assert list(frame["agrees"]) == [True, False]
 
