@@ -89,10 +89,7 @@ class StateSpaceStructure(Structure):
         if not isinstance(name, str) or not name.isidentifier():
             raise ModelError(f"output names must be identifiers, got {name!r}")
         row, feed = spec if isinstance(spec, tuple) else (spec, None)
-        row_spec = _as_spec(np.atleast_2d(row) if not callable(row) and not isinstance(
-            row, Affine) else row)
-        feed_spec = None if feed is None else _as_spec(
-            np.atleast_2d(feed) if not callable(feed) and not isinstance(feed, Affine) else feed)
+        row_spec, feed_spec = _row_spec(row), _row_spec(feed)
         if isinstance(row_spec, Affine) and row_spec.shape != (1, self._n):
             raise ModelError(f"output {name!r}: its row must have {self._n} entries, got shape "
                              f"{row_spec.shape}")
@@ -148,6 +145,14 @@ class StateSpaceStructure(Structure):
             if feed is not None:
                 D[:, k, :] = feed(p)[:, 0, :]
         return C, D
+
+
+def _row_spec(value: Any) -> MatrixSpec | None:
+    """An output row (or feedthrough) as a spec: an Affine or a callable as it is, a constant
+    vector as a one-row Affine, None as None."""
+    if value is None or callable(value) or isinstance(value, Affine):
+        return _as_spec(value)
+    return _as_spec(np.atleast_2d(value))
 
 
 def _unit_row(n: int, i: int) -> Affine:
