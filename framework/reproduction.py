@@ -16,6 +16,8 @@ import numpy as np
 
 from . import _standard_normal as standard_normal
 from ._api import analyze
+from ._paper_gaps import annotate
+from ._reproduction_text import format_records
 from .errors import ModelError
 from .examples import spencer1994 as sp
 from .registry import get_registry
@@ -404,93 +406,18 @@ def reproduce(example: str, **options: Any) -> list[Record]:
         ``spencer1994-sdof`` or ``spencer1994-3dof``.
     **options
         Passed to the example's reproduction (``method``, ``formula``, ``progress``).
+
+    Returns
+    -------
+    list of Record
+        Each with ``within_tolerance``, ``tolerance`` and, outside the tolerance,
+        ``gap_reason`` in its ``extra`` (:mod:`robustrel._paper_gaps`).
     """
     try:
         fn = _REPRODUCERS[example]
     except KeyError:
         raise ModelError(
             f"unknown example {example!r}; available: {sorted(_REPRODUCERS)}") from None
-    return fn(**options)
-
-
-def _fmt(v: float) -> str:
-    if v == 0 or not math.isfinite(v):
-        return f"{v:g}"
-    return f"{v:.4g}" if 1e-3 <= abs(v) < 1e5 else f"{v:.4e}"
-
-
-def format_records(records: Sequence[Record]) -> str:
-    """Plain-text tables: one block per published table.
-
-    Parameters
-    ----------
-    records : sequence of Record
-        The records of :func:`reproduce`.
-    """
-    lines: list[str] = []
-    titles = {"3": "Table 3: nominal RMS responses (unit white noise)",
-              "4": "Table 4: stability (SORM)",
-              "5": "Table 5: RMS displacement > 0.018 in (SORM)",
-              "6": "Table 6: RMS control > 0.055 in (SORM)",
-              "8": "Table 8: stability of the three-story building (SORM; design points "
-                   "paired with the paper's by their importance factors)",
-              "9": "Table 9: top-floor RMS displacement (SORM, the design point matching the "
-                   "paper's)",
-              "10": "Table 10: RMS control (SORM, the design point matching the paper's)",
-              "text": "Claims of the text (percent; probabilities of instability for 1 ms)"}
-    for table in dict.fromkeys(r.table for r in records):
-        lines.append("")
-        lines.append(titles.get(table, f"Table {table}"))
-        lines.append(f"  {'controller':<10} {'quantity':<16} {'paper':>11} {'ours':>11} "
-                     f"{'diff':>9}  {'evaluations':>11}")
-        for r in (r for r in records if r.table == table):
-            dp = r.extra.get("design_point")
-            name = r.controller if dp is None else f"{r.controller} #{dp}"
-            if r.quantity.startswith("importance_"):
-                diff = f"{r.computed - r.paper:+.1f} pt"
-            elif abs(r.relative_difference) > 10 and r.paper > 0:
-                diff = f"x {r.computed / r.paper:.3g}"
-            else:
-                diff = f"{100 * r.relative_difference:+.2f} %"
-            ev = "" if r.n_evaluations is None else str(r.n_evaluations)
-            lines.append(f"  {name:<10} {r.quantity:<16} {_fmt(r.paper):>11} "
-                         f"{_fmt(r.computed):>11} {diff:>9}  {ev:>11}")
-        if table in ("9", "10"):
-            betas = [r for r in records if r.table == table and r.quantity == "beta"]
-            lines.append("  Series system over every design point found: " + "; ".join(
-                f"{r.controller}: {r.extra['n_design_points']} points, beta "
-                f"{r.extra['system_beta']:.4g}" for r in betas))
-            lines.append("  Nominal-RMS change that would give the paper's beta (first order): "
-                         + "; ".join(f"{r.controller}: "
-                                     f"{r.extra['rms_change_for_paper_beta_percent']:+.1f} %"
-                                     for r in betas
-                                     if "rms_change_for_paper_beta_percent" in r.extra))
-            for r in betas:
-                if "note" in r.extra:
-                    lines.append(f"  {r.controller}: {r.extra['note']} (pattern cosine "
-                                 f"{r.extra['pattern_cosine']:.2f})")
-        if table == "8":
-            lines += [f"  {r.controller} #{r.extra['design_point']}: destabilises "
-                      f"{r.extra['frequency_hz']:.3g} Hz, mode shape (floors 1..n) "
-                      + ", ".join(f"{v:+.2f}" for v in r.extra["mode_shape"])
-                      for r in records if r.table == "8" and r.quantity == "beta"
-                      and "mode_shape" in r.extra]
-            lines.append("  Series probability by importance sampling at the design points: "
-                         + "; ".join(f"{r.controller}: {_fmt(r.extra['importance_sampling_p'])}"
-                                     for r in records if r.table == "8" and r.quantity == "p"
-                                     and r.extra.get("design_point") == "series"))
-        formula_rows = [r for r in records if r.table == table and r.quantity == "p"
-                        and "formulas" in r.extra]
-        multi = [r for r in formula_rows if r.extra.get("n_design_points", 1) > 1]
-        if multi:
-            lines.append("  Series system over every design point found (the paper lists one): "
-                         + "; ".join(f"{r.controller}: {r.extra['n_design_points']} points, "
-                                     f"beta {r.extra['system_beta']:.4g}, "
-                                     f"p {_fmt(r.extra['system_p'])}" for r in multi))
-        if formula_rows:
-            lines.append("  SORM formulas (probability): " + "; ".join(
-                f"{r.controller}: " + ", ".join(
-                    f"{k} {_fmt(v) if v is not None else 'undefined'}"
-                    for k, v in r.extra["formulas"].items()) for r in formula_rows)
-                + "  (most probable design point)")
-    return "\n".join(lines).lstrip("\n")
+    records = fn(**options)
+    annotate(records)  # within_tolerance, tolerance and, outside it, gap_reason in extra
+    return records
