@@ -90,6 +90,7 @@ def plot_cdfs(samples: Mapping[str, np.ndarray], path: str | Path, *, xlabel: st
     ax.legend(fontsize=8, loc="lower right")
     ax.set_title(title)
     fig.tight_layout()
-    atomic_save(path, lambda fh: fig.savefig(fh, format="png", dpi=120))
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"  # png, or svg for a web page
+    atomic_save(path, lambda fh: fig.savefig(fh, format=fmt, dpi=120))
     plt.close(fig)
     return path

@@ -59,6 +59,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         check_output_path(args.json, "--json")
     if args.figures:
         check_output_path(args.figures, "--figures", directory=True)
+    _check_html(args)
     get_registry().get(args.method)  # an unknown method fails before computing
     t0 = time.perf_counter()
     records = reproduce(args.example, method=args.method)
@@ -80,7 +81,32 @@ def _reproduce(args: argparse.Namespace) -> int:
         Path(args.figures).mkdir(exist_ok=True)
         for f in figures(args.example, args.figures):
             print(f"wrote {f}")
+    if args.html:
+        from ._cli_reports import reproduce_report
+
+        page = reproduce_report(args.example, records, args.html, command=_command(args),
+                                method=args.method)
+        print(f"wrote {page}")
     return 0
+
+
+def _command(args: argparse.Namespace) -> str:
+    """The command line that made a page, as a reader would type it."""
+    import shlex
+
+    return "robustrel " + shlex.join(args.argv)
+
+
+def _check_html(args: argparse.Namespace) -> None:
+    """Refuse, before computing, an --html folder that cannot be written or a missing extra."""
+    if getattr(args, "html", None):
+        from .html_report import check_html_dependencies
+
+        check_output_path(args.html, "--html", directory=True)
+        check_html_dependencies()
+        if getattr(args, "html_samples", 2) < 2:
+            raise UsageError(f"--html-samples must be at least 2, got {args.html_samples}; "
+                             "e.g. --html-samples 2000 (the default)")
 
 
 def _backends(args: argparse.Namespace) -> int:
@@ -156,7 +182,7 @@ def _create_backends(names: Sequence[str], given: dict[str, dict[str, object]]) 
     return out
 
 
-def _write_rows(rows: Sequence[Any], args: argparse.Namespace) -> None:
+def _write_rows(rows: Sequence[Any], args: argparse.Namespace, problems: dict[Any, Any]) -> None:
     from .report import write_json, write_markdown
 
     if args.json:
@@ -165,6 +191,13 @@ def _write_rows(rows: Sequence[Any], args: argparse.Namespace) -> None:
     if args.markdown:
         files = write_markdown(rows, args.markdown, title=f"robustrel compare {args.example}")
         print(f"wrote {', '.join(str(f) for f in files)}")
+    if args.html and rows:
+        from ._cli_reports import compare_report
+
+        page = compare_report(rows, problems, args.html, example=args.example,
+                              command=_command(args), n_samples=args.html_samples,
+                              seed=args.seed)
+        print(f"wrote {page}")
 
 
 def _check_numbers(args: argparse.Namespace) -> None:
@@ -189,6 +222,7 @@ def _compare(args: argparse.Namespace) -> int:
         if path:
             check_output_path(path, option)
     _check_numbers(args)
+    _check_html(args)
     controllers = sp.SDOF_CONTROLLERS if args.controller == "all" else (args.controller,)
     states = sp.SDOF_LIMIT_STATES if args.limit_state == "all" else (args.limit_state,)
     names = ([n.strip() for n in args.backends.split(",") if n.strip()] if args.backends
@@ -197,25 +231,24 @@ def _compare(args: argparse.Namespace) -> int:
         raise UsageError("--backends lists no back-end; give comma-separated names")
     backends = _create_backends(names, _parse_options(args.option))
     rows: list[Any] = []
+    problems = {(c, ls): sp.sdof_problem(c, ls) for c in controllers for ls in states}
     try:
-        for c in controllers:
-            for ls in states:
-                print(f"comparing {len(backends)} back-ends on {args.example} {c} / {ls} "
-                      f"(at most {args.timeout:g} s each) ...", file=sys.stderr)
-                rows += compare(sp.sdof_problem(c, ls), backends, seed=args.seed,
-                                case={"controller": c, "limit_state": ls},
-                                timeout_s=args.timeout)
+        for (c, ls), problem in problems.items():
+            print(f"comparing {len(backends)} back-ends on {args.example} {c} / {ls} "
+                  f"(at most {args.timeout:g} s each) ...", file=sys.stderr)
+            rows += compare(problem, backends, seed=args.seed,
+                            case={"controller": c, "limit_state": ls}, timeout_s=args.timeout)
     except KeyboardInterrupt as exc:
         if isinstance(exc, ComparisonInterrupted):
             rows += exc.rows
         print(format_rows(rows))
-        _write_rows(rows, args)
+        _write_rows(rows, args, problems)
         done = sum(not r.message.startswith("KeyboardInterrupt") for r in rows)
         _fail(f"interrupted; kept the {done} finished row{'' if done == 1 else 's'} (the "
               "running back-end's row says 'interrupted')")
         return EXIT_INTERRUPTED
     print(format_rows(rows))
-    _write_rows(rows, args)
+    _write_rows(rows, args, problems)
     return 0
 
 
@@ -232,6 +265,7 @@ def _run_file(args: argparse.Namespace) -> int:
 
     if args.json:
         check_output_path(args.json, "--json")
+    _check_html(args)
     pf = load_problem_file(args.file)  # every error of the file before anything is computed
     chosen = None
     if args.backends is not None:
@@ -246,20 +280,38 @@ def _run_file(args: argparse.Namespace) -> int:
         for row in iter_run(pf, chosen):
             rows.append(row)
     except KeyboardInterrupt:
-        _print_run(rows, args, format_run, time.perf_counter() - t0)
+        _print_run(rows, args, format_run, time.perf_counter() - t0, pf)
         _fail(f"interrupted; kept the {len(rows)} finished analys{'i' if len(rows) == 1 else 'e'}s")
         return EXIT_INTERRUPTED
-    _print_run(rows, args, format_run, time.perf_counter() - t0)
+    _print_run(rows, args, format_run, time.perf_counter() - t0, pf)
     return 0
 
 
-def _print_run(rows: Sequence[Any], args: argparse.Namespace, fmt: Any, elapsed: float) -> None:
+def _print_run(rows: Sequence[Any], args: argparse.Namespace, fmt: Any, elapsed: float,
+               pf: Any) -> None:
     if rows:
         print(fmt(rows))
     print(f"\n{len(rows)} analys{'i' if len(rows) == 1 else 'e'}s in {elapsed:.1f} s")
     if args.json:
         atomic_write_text(args.json, json.dumps([r.to_dict() for r in rows], indent=1))
         print(f"wrote {args.json}")
+    if args.html and rows:
+        from ._cli_reports import run_report
+
+        page = run_report(pf, rows, args.html, command=_command(args),
+                          n_samples=args.html_samples)
+        print(f"wrote {page}")
+
+
+def _html_options(p: argparse.ArgumentParser, *, samples: bool = True) -> None:
+    from .html_report import DEFAULT_SAMPLES
+
+    p.add_argument("--html", metavar="DIR", help="also write a self-contained HTML report "
+                                                 "(one page, figures inline) in DIR")
+    if samples:
+            p.add_argument("--html-samples", type=int, default=DEFAULT_SAMPLES, metavar="N",
+                       help="Monte Carlo samples per controller drawn for the report's figures "
+                            f"(default: {DEFAULT_SAMPLES})")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -273,6 +325,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--json", metavar="FILE", help="write one JSON record per number")
     r.add_argument("--method", default="sorm", help="back-end for the tables (default: sorm)")
     r.add_argument("--figures", metavar="DIR", help="also write the paper's Monte Carlo figures")
+    _html_options(r, samples=False)  # the paper's figures keep the paper's sample sizes
     r.set_defaults(func=_reproduce)
     c = sub.add_parser("compare", help="answer one problem with every back-end, side by side")
     c.add_argument("example", choices=["spencer1994-sdof"])
@@ -288,6 +341,7 @@ def _parser() -> argparse.ArgumentParser:
                         f"(default: {DEFAULT_TIMEOUT_S:g})")
     c.add_argument("--json", metavar="FILE", help="write one JSON record per (case, back-end)")
     c.add_argument("--markdown", metavar="FILE", help="write a Markdown report with PNG figures")
+    _html_options(c)
     c.set_defaults(func=_compare)
     b = sub.add_parser("backends", help="list registered back-ends (and broken plugins)")
     b.add_argument("--json", metavar="FILE", help="write the list as JSON")
@@ -301,6 +355,7 @@ def _parser() -> argparse.ArgumentParser:
     f.add_argument("--json", metavar="OUT", help="write one JSON record per analysis")
     f.add_argument("--backends", help="comma-separated back-end names replacing the file's "
                                       "(their options from the file where it gives them)")
+    _html_options(f)
     f.set_defaults(func=_run_file)
     return p
 
@@ -346,8 +401,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         file operation or an unexpected error; 130 after an interrupt.  Every error is one line
         on standard error.
     """
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = _parser().parse_args(argv)
+        args.argv = argv
     except UsageError as exc:
         _fail(exc)
         return 2

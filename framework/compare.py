@@ -24,7 +24,7 @@ from .errors import AnalysisError, RobustrelError
 from .registry import get_registry
 
 __all__ = ["AGREEMENT_CLASSES", "ComparisonInterrupted", "ComparisonRow", "agreement",
-           "agreement_class", "compare", "to_dataframe"]
+           "agreement_class", "compare", "judge", "to_dataframe"]
 
 #: Relative tolerance on beta for back-ends that do not sample (FORM, SORM, surrogates).
 BETA_TOLERANCE = 0.03
@@ -273,6 +273,28 @@ def compare(problem: ReliabilityProblem, backends: Iterable[Backend | str] | Non
             else:
                 failures[name] = (*_failure(exc, name), time.perf_counter() - t0)
     return _rows(order, results, failures, case, reference)
+
+
+def judge(order: Sequence[str], results: Mapping[str, ReliabilityResult],
+          failures: Mapping[str, tuple[str, str, float]] | None = None, *,
+          case: Mapping[str, str] | None = None, reference: str = "sorm") -> list[ComparisonRow]:
+    """Rows of answers obtained elsewhere (a problem file's run), classed as :func:`compare`
+    classes its own.
+
+    Parameters
+    ----------
+    order : sequence of str
+        The back-ends' names, in the order of the rows.
+    results : mapping name -> ReliabilityResult
+        Their answers.
+    failures : mapping name -> (kind, message, wall seconds), optional
+        The back-ends that gave no answer, and why.
+    case : mapping, optional
+        Labels copied into every row.
+    reference : str
+        Name of the back-end whose converged answer is the consensus.
+    """
+    return _rows(order, results, failures or {}, case, reference)
 
 
 def _rows(order: Sequence[str], results: Mapping[str, ReliabilityResult],

@@ -130,9 +130,11 @@ def reproduce_sdof(*, method: str = "sorm", formula: str = "paraboloid",
     return records
 
 
-def threedof_figures(folder: str, *, n_samples: int = 5_000, seed: int = 0) -> list[str]:
+def threedof_figures(folder: str, *, n_samples: int = 5_000, seed: int = 0,
+                     fmt: str = "png") -> list[str]:
     """Figures 7, 8 and 9: Monte Carlo CDFs of max Re lambda, of the top-floor RMS displacement
-    (with the uncontrolled building) and of the RMS control action."""
+    (with the uncontrolled building) and of the RMS control action, as ``fmt`` files (``png``
+    or ``svg``)."""
     from pathlib import Path
 
     from ._closed_loop import ClosedLoop
@@ -150,7 +152,7 @@ def threedof_figures(folder: str, *, n_samples: int = 5_000, seed: int = 0) -> l
     batch = space.as_mapping(x)
     re = {labels[c]: np.sort(Stability(loop).max_real_part(batch)) for c, loop in loops.items()}
     folder_path = Path(folder)
-    out = [str(plot_cdfs(re, folder_path / "spencer1994-3dof-fig7.png",
+    out = [str(plot_cdfs(re, folder_path / f"spencer1994-3dof-fig7.{fmt}",
                          xlabel="max Re lambda (1/s)",
                          title=f"Fig. 7: CDF of max Re lambda ({n_samples} samples)",
                          xlim=(-1.5, 0.5)))]
@@ -158,22 +160,23 @@ def threedof_figures(folder: str, *, n_samples: int = 5_000, seed: int = 0) -> l
           for c, loop in loops.items()}
     bare = ClosedLoop(ShearBuilding(3), StaticGain([[0.0]], sensors=("x1",)))
     x3["Uncontrolled"] = monte_carlo_rms(bare, space, "x3", n_samples=n_samples, seed=seed)
-    out.append(str(plot_cdfs(x3, folder_path / "spencer1994-3dof-fig8.png",
+    out.append(str(plot_cdfs(x3, folder_path / f"spencer1994-3dof-fig8.{fmt}",
                              xlabel="top-floor RMS displacement, sigma_x3 (in)",
                              title=f"Fig. 8: CDF of top-floor RMS displacement ({n_samples})",
                              xlim=(0.05, 0.65))))
     uu = {labels[c]: 1e3 * monte_carlo_rms(loop, space, "u", n_samples=n_samples, seed=seed)
           for c, loop in loops.items()}
-    out.append(str(plot_cdfs(uu, folder_path / "spencer1994-3dof-fig9.png",
+    out.append(str(plot_cdfs(uu, folder_path / f"spencer1994-3dof-fig9.{fmt}",
                              xlabel="RMS control action, sigma_u (in x 1e-3)",
                              title=f"Fig. 9: CDF of RMS control action ({n_samples})",
                              xlim=(0.0, 10.0))))
     return out
 
 
-def sdof_figures(folder: str, *, n_samples: int = 20_000, seed: int = 0) -> list[str]:
+def sdof_figures(folder: str, *, n_samples: int = 20_000, seed: int = 0,
+                 fmt: str = "png") -> list[str]:
     """Figures 4 and 5 of the paper: Monte Carlo CDFs of the RMS displacement and RMS control
-    action of the three SDOF controllers, as PNG files in ``folder``."""
+    action of the three SDOF controllers, as ``fmt`` files (``png`` or ``svg``) in ``folder``."""
     from pathlib import Path
 
     from ._figures import monte_carlo_rms, plot_cdfs
@@ -188,7 +191,7 @@ def sdof_figures(folder: str, *, n_samples: int = 20_000, seed: int = 0) -> list
                                               n_samples=n_samples, seed=seed)
                    for c in sp.SDOF_CONTROLLERS}
         title = f"{fig[:3].title()}. {fig[3:]}: CDF of {output!r} ({n_samples} Monte Carlo samples)"
-        out.append(str(plot_cdfs(samples, Path(folder) / f"spencer1994-sdof-{fig}.png",
+        out.append(str(plot_cdfs(samples, Path(folder) / f"spencer1994-sdof-{fig}.{fmt}",
                                  xlabel=xlabel, title=title, xlim=xlim)))
     return out
 
