@@ -109,7 +109,8 @@ def tolerance_text(record: Any) -> str:
                  "paper's",
             "importance": f"squared importance factor within {IMPORTANCE_POINTS:g} "
                           "percentage points",
-            "other": f"within {100 * OTHER_TOLERANCE:g} % relative"}[_kind(record.quantity)]
+            "other": f"other numbers (nominal RMS responses, the text's percentages) within "
+                     f"{100 * OTHER_TOLERANCE:g} % relative"}[_kind(record.quantity)]
 
 
 Reason = str | Callable[[Any, Sequence[Any]], str]

@@ -197,15 +197,17 @@ def _row_cells(r: ComparisonRow) -> dict[str, Any]:
             "reason": r.message or ("-" if r.agreement == "agrees" else "")}
 
 
-def limit_state_section(key: str, problem: ReliabilityProblem, rows: Sequence[ComparisonRow],
-                        batch: Mapping[str, np.ndarray], *, poles: tuple[np.ndarray, np.ndarray]
-                        | None = None) -> dict[str, Any]:
+def limit_state_section(key: str, name: str, problem: ReliabilityProblem,
+                        rows: Sequence[ComparisonRow], batch: Mapping[str, np.ndarray], *,
+                        poles: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, Any]:
     """One limit state of one controller: the comparison, design points and figures.
 
     Parameters
     ----------
     key : str
         Unique id of the section on the page.
+    name : str
+        The limit state's name in the case (a problem file's key).
     problem : ReliabilityProblem
         The problem analysed.
     rows : sequence of ComparisonRow
@@ -219,13 +221,14 @@ def limit_state_section(key: str, problem: ReliabilityProblem, rows: Sequence[Co
     ref = _reference(rows)
     points = _design_points(ref, problem.space) if ref else {"points": [], "rows": []}
     section: dict[str, Any] = {
-        "key": key, "name": problem.limit_state.name,
+        "key": key, "name": name,
         "components": list(problem.component_labels),
         "rows": [_row_cells(r) for r in rows], "design_points": points,
-        "design_point_source": f"{ref.backend} ({ref.method})" if ref else "",
+        "design_point_source": f"back-end {ref.backend}, {ref.method}" if ref else "",
+        "design_point_method": ref.method if ref else "",
         "distribution": distribution_svg(
             values, _tail_points(rows), threshold=threshold, above=above, xlabel=xlabel,
-            title=f"{problem.limit_state.name}: distribution of the response",
+            title=f"{name}: distribution of the response",
             prefix=f"{key}-cdf"),
         "n_unbounded": int(np.count_nonzero(~np.isfinite(values))), "n_samples": len(values),
         "importance": None, "pole_cloud": None, "poles_off_left": 0}

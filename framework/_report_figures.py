@@ -71,14 +71,16 @@ def distribution_svg(values: np.ndarray, tail_points: Sequence[Mapping[str, Any]
             colour = f"C{k % 10}"
             marker = _MARKERS.get(str(tp.get("method")), "s")
             label = plain(f"{tp['label']}: p = {p:.3g}")
-            ax.plot([threshold], [1 - p if above else p], marker, color=colour, label=label)
+            style = {"color": colour, "mfc": "none", "mew": 1.4,
+                     "ms": max(12 - 2.5 * k, 4)}  # hollow, smaller each: all seen where they meet
+            ax.plot([threshold], [1 - p if above else p], marker, label=label, **style)
             ci = tp.get("ci")
             if ci is not None:
                 lo, hi = float(ci[0]), float(ci[1])
                 bx.errorbar([threshold], [p], yerr=[[p - max(lo, p * 1e-3)], [hi - p]],
-                            fmt=marker, color=colour, capsize=3)
+                            fmt=marker, capsize=3, **style)
             else:
-                bx.plot([threshold], [p], marker, color=colour)
+                bx.plot([threshold], [p], marker, **style)
         ax.set(xlabel=plain(xlabel), ylabel="cumulative probability", ylim=(0, 1.02))
         bx.set(xlabel=plain(xlabel), yscale="log",
                ylabel=f"P(response {'>' if above else '<='} x)")

@@ -112,7 +112,8 @@ def _controller_section(index: int, name: str, loop: ClosedLoop, space: Paramete
             {k: np.array([v]) for k, v in nominal.items()}).A[0]))
     for k, case in enumerate(cases):
         section["limit_states"].append(limit_state_section(
-            f"{section['key']}-{k}", case.problem, case.rows, batch, poles=poles))
+            f"{section['key']}-{k}", case.limit_state, case.problem, case.rows, batch,
+            poles=poles))
     return section
 
 
@@ -181,8 +182,9 @@ def build_context(*, title: str, command: str, space: ParameterSpace,
             "figures": [(t, Markup(s)) for t, s in figures],
             "n_samples": n_samples, "seed": seed, "classes": AGREEMENT_CLASSES,
             "counts": {k: sum(r.agreement == k for r in rows) for k in AGREEMENT_CLASSES},
-            "tolerances": list(dict.fromkeys(r.extra["tolerance"] for r in reproduction
-                                             if r.extra.get("tolerance"))),
+            "tolerances": sorted(dict.fromkeys(r.extra["tolerance"] for r in reproduction
+                                               if r.extra.get("tolerance")),
+                                 key=lambda t: t.startswith("other")),
             "n_gaps": sum(1 for r in reproduction
                           if r.extra.get("within_tolerance") is False),
             "made": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
