@@ -127,7 +127,7 @@ def pole_cloud_svg(cloud: np.ndarray, nominal: np.ndarray,
     cloud = np.asarray(cloud).ravel()[:MAX_CLOUD_POINTS]
     nominal = np.asarray(nominal).ravel()
     left, right, top = _window(nominal, cloud)
-    with new_figure(7.0, 4.6) as (fig, ax):
+    with new_figure(6.5, 4.6) as (fig, ax):
         ax.scatter(cloud.real, cloud.imag, s=2, color="tab:blue", alpha=0.25, lw=0,
                    rasterized=True, label="samples")
         ax.plot(nominal.real, nominal.imag, "x", color="k", ms=7, mew=1.5,
@@ -139,7 +139,7 @@ def pole_cloud_svg(cloud: np.ndarray, nominal: np.ndarray,
         ax.set(xlim=(left, right), ylim=(-top, top), xlabel="Re lambda (1/s)",
                ylabel="Im lambda (rad/s)")
         ax.set_title(plain(title))
-        ax.legend(fontsize=7, loc="upper left")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the poles
         ax.grid(alpha=0.3)
         svg = figure_svg(fig, prefix, title=title)
     return svg, int(np.count_nonzero(cloud.real < left))
@@ -161,7 +161,7 @@ def importance_svg(groups: Sequence[tuple[str, Mapping[str, float]]], *, title: 
     names = list(dict.fromkeys(n for _, imp in groups for n in imp))
     height = 0.8 / max(len(groups), 1)
     size = 0.8 + 0.2 * len(names) * (1 + 0.3 * (len(groups) - 1))
-    with new_figure(7.0, size) as (fig, ax):
+    with new_figure(5.0, size) as (fig, ax):
         y = np.arange(len(names))
         for k, (label, imp) in enumerate(groups):
             vals = [100.0 * float(imp.get(n, 0.0)) for n in names]
@@ -171,6 +171,6 @@ def importance_svg(groups: Sequence[tuple[str, Mapping[str, float]]], *, title: 
         ax.invert_yaxis()
         ax.set(xlabel="squared importance factor (%)", xlim=(0, 100))
         ax.set_title(plain(title))
-        ax.legend(fontsize=7, loc="lower right")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the bars
         ax.grid(alpha=0.3, axis="x")
         return figure_svg(fig, prefix, title=title)

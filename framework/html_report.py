@@ -117,7 +117,19 @@ def _controller_section(index: int, name: str, loop: ClosedLoop, space: Paramete
     return section
 
 
+def _letter(k: int) -> str:
+    """a, b, ..., z, aa, ab, ...: the mark of the k-th reason (from 0)."""
+    return _letter(k // 26 - 1) + chr(ord("a") + k % 26) if k >= 26 else chr(ord("a") + k)
+
+
+def _gap_reasons(records: Sequence[Any]) -> dict[str, str]:
+    """Each distinct reason for a gap -> its mark, in the order the reasons first appear."""
+    reasons = dict.fromkeys(r.extra["gap_reason"] for r in records if r.extra.get("gap_reason"))
+    return {text: _letter(k) for k, text in enumerate(reasons)}
+
+
 def _reproduction_rows(records: Sequence[Any]) -> list[dict[str, Any]]:
+    marks = _gap_reasons(records)
     out = []
     for r in records:
         extra = r.extra
@@ -133,7 +145,7 @@ def _reproduction_rows(records: Sequence[Any]) -> list[dict[str, Any]]:
                     "quantity": r.quantity, "paper": number(r.paper),
                     "ours": number(r.computed), "difference": diff,
                     "within": "-" if within is None else ("yes" if within else "no"),
-                    "reason": extra.get("gap_reason", "")})
+                    "reason": marks.get(extra.get("gap_reason", ""), "")})
     return out
 
 
@@ -179,6 +191,7 @@ def build_context(*, title: str, command: str, space: ParameterSpace,
             "delay": repr(first.delay) if first.delay is not None else "none",
             "parameters": parameter_rows(space), "correlation": _correlation(space),
             "controllers": controllers, "reproduction": _reproduction_rows(reproduction),
+            "gap_reasons": [{"mark": m, "text": t} for t, m in _gap_reasons(reproduction).items()],
             "figures": [(t, Markup(s)) for t, s in figures],
             "n_samples": n_samples, "seed": seed, "classes": AGREEMENT_CLASSES,
             "counts": {k: sum(r.agreement == k for r in rows) for k in AGREEMENT_CLASSES},

@@ -63,32 +63,39 @@ def _check_numbers(tables: list[dict], records: list[dict]) -> None:
 
 def test_a_comparison_page_in_the_browser_holds_its_json_and_never_calls_consistent_disagreeing(
         browser, tmp_path, capsys):
-    # 3000 crude samples of a p of 3.6e-4: not converged, their interval holds SORM's answer
+    # 3000 crude samples: on the rare failures (lqr stability, p = 3.6e-4, for one) they do not
+    # converge, and their interval holds SORM's answer
     out, js = tmp_path / "html", tmp_path / "rows.json"
-    code = main(["compare", "spencer1994-sdof", "--controller", "lqr", "--limit-state",
-                 "stability", "--backends", "form,sorm,mcs", "--option", "mcs.max_samples=3000",
+    code = main(["compare", "spencer1994-sdof", "--controller", "all", "--limit-state", "all",
+                 "--backends", "form,sorm,mcs", "--option", "mcs.max_samples=3000",
                  "--option", "mcs.batch_size=3000", "--json", str(js), "--html", str(out),
-                 "--html-samples", "500"])
+                 "--html-samples", "400"])
     assert code == 0
     page_path = out / report_filename("compare spencer1994-sdof")
     assert f"wrote {page_path}" in capsys.readouterr().out
     records = json.loads(js.read_text())
-    consensus = next(r for r in records if r["backend"] == "sorm")["probability"]
-    mcs = next(r for r in records if r["backend"] == "mcs")
-    assert mcs["status"] != "converged" and mcs["ci_low"] <= consensus <= mcs["ci_high"]
+    assert len(records) == 27
     page = browser.open(page_path)
-    _check_page(page, n_figures=3)  # distribution, importance bars, pole cloud
+    _check_page(page, n_figures=9 + 3)  # a distribution per case, a pole cloud per controller
     tables = page.run_js(ANSWERS_JS)
     _check_numbers(tables, records)
+    shown = {(t["controller"], t["limit_state"], r["backend"]): r
+             for t in tables for r in t["rows"]}
+    holding = 0
     for rec in records:
-        row = next(r for t in tables for r in t["rows"] if r["backend"] == rec["backend"])
+        row = shown[(rec["controller"], rec["limit_state"], rec["backend"])]
         assert row["agreement"] == rec["agreement"]
+        consensus = next(r["probability"] for r in records if r["backend"] == "sorm"
+                         and (r["controller"], r["limit_state"])
+                         == (rec["controller"], rec["limit_state"]))
         if rec["ci_low"] is not None and rec["ci_low"] <= consensus <= rec["ci_high"]:
-            assert row["agreement"] != "disagrees"
-    row = next(r for t in tables for r in t["rows"] if r["backend"] == "mcs")
+            holding += 1
+            assert row["agreement"] != "disagrees", rec
+    assert holding >= 3
+    row = shown[("lqr", "stability", "mcs")]
     assert row["agreement"] == "consistent but underpowered"
     assert "holds the consensus" in row["reason"]
-    assert page.count("figure.pole-cloud svg") == 1
+    assert page.count("figure.pole-cloud svg") == 3
 
 
 def test_text_a_user_gives_is_shown_as_text(browser, tmp_path):
@@ -153,15 +160,18 @@ def test_reproduce_3dof_page_gives_a_reason_for_every_gap(browser, tmp_path):
     page = browser.open(next(out.glob("*.html")))
     _check_page(page, n_figures=3)  # Figs. 7-9
     rows = page.run_js("""
-        return Array.from(document.querySelectorAll('table.reproduction tbody tr')).map(r => ({
-          gap: r.classList.contains('gap'), paper: r.querySelector('.paper').innerText,
-          ours: r.querySelector('.ours').innerText,
-          reason: r.querySelector('.reason').innerText.trim()}));""")
+        const why = id => { const e = document.getElementById(id);
+                            return e ? e.querySelector('.text').innerText : null; };
+        return Array.from(document.querySelectorAll('table.reproduction tbody tr')).map(r => {
+          const a = r.querySelector('.reason a');
+          return {gap: r.classList.contains('gap'), paper: r.querySelector('.paper').innerText,
+                  ours: r.querySelector('.ours').innerText,
+                  reason: a ? why(a.getAttribute('href').slice(1)) : ''}; });""")
     assert len(rows) == len(records)
     for rec, row in zip(records, rows, strict=True):
         assert row["gap"] == (not rec["within_tolerance"])
         assert (row["reason"] != "") == row["gap"]
-        assert row["reason"] == rec.get("gap_reason", "")
+        assert row["reason"] == rec.get("gap_reason", "")  # the reason its mark points to
         assert float(row["paper"]) == pytest.approx(rec["paper"], rel=6e-4)
         assert float(row["ours"]) == pytest.approx(rec["computed"], rel=6e-4, abs=1e-12)
     assert sum(r["gap"] for r in rows) > 0
