@@ -99,12 +99,18 @@ def _controller_section(index: int, name: str, loop: ClosedLoop, space: Paramete
     section: dict[str, Any] = {
         "name": name, "key": f"c{index}", "controller": repr(loop.controller),
         "nominal": nominal_loop(loop, nominal, [s.output for s in rms_states], density),
-        "spectral_density": (number(float(density)) if np.ndim(density) == 0
+        "unphysical": None, "spectral_density": (number(float(density)) if np.ndim(density) == 0
                              else np.array2string(np.asarray(density), precision=4)),
         "limit_states": []}
     if not cases:
         return section
     batch = sample_batch(space, n_samples, seed)
+    ok, why = loop.physical(batch)  # e.g. a negative mass drawn from a wide marginal
+    if not ok.all():
+        batch = {k: np.asarray(v)[ok] for k, v in batch.items()}
+        section["unphysical"] = {"n": int(np.count_nonzero(~ok)), "why": "; ".join(why)}
+    if not ok.any():
+        return section
     poles = None
     if any(isinstance(c.problem.limit_state, Stability) for c in cases):
         cloud = np.linalg.eigvals(loop.assemble(batch).A)

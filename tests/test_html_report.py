@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -201,3 +202,22 @@ def test_pole_cloud_marks_a_design_point_pole_on_the_imaginary_axis(tmp_path):
                              cases=[ReportCase("phase", "stability", problem, tuple(rows))],
                              n_samples=100)
     assert "design point #1" in path.read_text()
+
+
+def test_samples_outside_the_physical_domain_are_left_out_of_the_figures_and_said_so(tmp_path):
+    loop = sp.sdof_loop("lqr")
+    space = rr.ParameterSpace({"m": rr.uniform(-5.0, 40.0), "c": rr.normal(9.02, 0.902),
+                               "k": rr.normal(7934.0, 793.4), "tau": rr.normal(0.02, 0.002),
+                               "k_c": rr.deterministic(2124.0), "alpha": rr.deterministic(36.0)})
+    problem = rr.ReliabilityProblem(space, rr.Stability(loop))
+    rows = compare(problem, ["form"], case={"controller": "lqr", "limit_state": "stability"})
+    path = write_html_report(tmp_path, title="wide", command="x", space=space,
+                             loops={"lqr": loop},
+                             cases=[ReportCase("lqr", "stability", problem, tuple(rows))],
+                             n_samples=300)
+    text = path.read_text()
+    n_out = int(np.count_nonzero(space.sample(300, np.random.default_rng(0))[1][:, 0] <= 0))
+    assert n_out > 0
+    assert (f"{n_out} of the 300 samples drawn for the figures lie outside the physical domain"
+            in text)
+    assert not re.search(r"\bnan\b", text.split("<body>")[1], flags=re.IGNORECASE)

@@ -27,7 +27,7 @@ from .._distributions import deterministic, normal
 from .._domains import positive
 from .._limit_states import LimitState
 from .._linear_structures import Affine, LinearStructure, RayleighDamping
-from .._parameters import ParameterSpace
+from .._parameters import Parameter, ParameterSpace
 from .._problem import ReliabilityProblem
 from .._rms_limit_states import RMSResponse
 from .._shear_building import story_matrices
@@ -100,11 +100,13 @@ def space() -> ParameterSpace:
     """Independent Gaussian story masses (5 %), stiffnesses (10 %) and delay (10 %); the
     driver's parameters fixed."""
     mean = nominal()
-    params = {name: normal(mean[name], MASS_COV * mean[name], name=name) for name in MASSES}
-    params.update({name: normal(mean[name], STIFFNESS_COV * mean[name], name=name)
-                   for name in STIFFNESSES})
-    params["tau"] = normal(DELAY[0], DELAY[1] * DELAY[0], name="tau")
-    params.update({name: deterministic(mean[name]) for name in ("m_d", "k_d", "c_d")})
+    params = [Parameter(n, normal(mean[n], MASS_COV * mean[n], name=n), unit="t")
+              for n in MASSES]
+    params += [Parameter(n, normal(mean[n], STIFFNESS_COV * mean[n], name=n), unit="kN/m")
+               for n in STIFFNESSES]
+    params.append(Parameter("tau", normal(DELAY[0], DELAY[1] * DELAY[0], name="tau"), unit="s"))
+    params += [Parameter(n, deterministic(mean[n]), unit=u)
+               for n, u in (("m_d", "t"), ("k_d", "kN/m"), ("c_d", "kN s/m"))]
     return ParameterSpace(params)
 
 

@@ -21,7 +21,7 @@ from .._controllers import Controller, LTIController, StaticGain
 from .._delay import Delay
 from .._distributions import deterministic, normal
 from .._limit_states import LimitState
-from .._parameters import ParameterSpace
+from .._parameters import Parameter, ParameterSpace
 from .._problem import ReliabilityProblem
 from .._rms_limit_states import RMSControl, RMSResponse
 from .._shear_building import ShearBuilding
@@ -65,6 +65,10 @@ def reference() -> dict[str, Any]:
     return json.loads(text)
 
 
+#: Units of the paper's parameters (inch, pound-force, second), by the first letter of the name.
+UNITS = {"m": "lbf s^2/in", "c": "lbf s/in", "k": "lbf/in", "t": "s", "a": "degrees"}
+
+
 def _gaussian_space(table: Mapping[str, tuple[float, float]], label: str,
                     overrides: Mapping[str, tuple[float, float]]) -> ParameterSpace:
     """Independent Gaussians from (mean, std) pairs; std 0 makes a parameter deterministic."""
@@ -73,8 +77,8 @@ def _gaussian_space(table: Mapping[str, tuple[float, float]], label: str,
         if name not in table:
             raise ModelError(f"unknown {label} parameter {name!r}; use one of {list(table)}")
         table[name] = value
-    return ParameterSpace({n: (normal(mu, sd, name=n) if sd > 0 else deterministic(mu))
-                           for n, (mu, sd) in table.items()})
+    return ParameterSpace([Parameter(n, normal(mu, sd, name=n) if sd > 0 else deterministic(mu),
+                                     unit=UNITS[n[0]]) for n, (mu, sd) in table.items()])
 
 
 def sdof_space(**overrides: tuple[float, float]) -> ParameterSpace:
