@@ -34,8 +34,8 @@ from ._stability import Stability
 from .compare import AGREEMENT_CLASSES, ComparisonRow
 from .errors import ModelError
 
-__all__ = ["DEFAULT_SAMPLES", "ReportCase", "check_html_dependencies", "report_filename",
-           "write_html_report"]
+__all__ = ["DEFAULT_SAMPLES", "ReportCase", "build_context", "check_html_dependencies",
+           "report_filename", "write_html_report"]
 
 #: Monte Carlo samples drawn for each controller's figures.
 DEFAULT_SAMPLES = 2000
