@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ._closed_loop import ClosedLoop
+from ._display import number
 from ._parameters import ParameterSpace
 from ._problem import ReliabilityProblem
 from ._report_figures import distribution_svg, importance_svg, pole_cloud_svg
@@ -27,25 +28,6 @@ __all__ = ["limit_state_section", "nominal_loop", "parameter_rows", "sample_batc
 
 #: Displacement responses listed in the nominal table at most.
 MAX_DISPLACEMENTS = 12
-
-
-def number(v: float | None, digits: int = 4) -> str:
-    """A number as the report shows it (``digits`` significant digits; ``-`` for none).
-
-    Parameters
-    ----------
-    v : float or None
-        The number.
-    digits : int
-        Significant digits.
-    """
-    if v is None:
-        return "-"
-    if not math.isfinite(v):
-        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
-    if v == 0:
-        return "0"
-    return f"{v:.{digits}g}" if 1e-3 <= abs(v) < 1e5 else f"{v:.{digits - 1}e}"
 
 
 def parameter_rows(space: ParameterSpace) -> list[dict[str, Any]]:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import re
 import shutil
 import textwrap
@@ -12,19 +11,10 @@ from pathlib import Path
 from typing import Any
 
 from ._atomic import atomic_save, atomic_write_text
+from ._display import number as _num
 from .compare import ComparisonRow, sampling_notes
 
 __all__ = ["format_rows", "write_json", "write_markdown"]
-
-
-def _num(v: float | None, digits: int = 4) -> str:
-    if v is None:
-        return "-"
-    if not math.isfinite(v):
-        return "inf" if v > 0 else "-inf"
-    if v == 0:
-        return "0"
-    return f"{v:.{digits}g}" if 1e-3 <= abs(v) < 1e4 else f"{v:.{digits - 1}e}"
 
 
 def _case_key(row: ComparisonRow) -> str:

@@ -1,0 +1,27 @@
+"""How a number is shown in a table, in the terminal and on the HTML page alike."""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["number"]
+
+
+def number(v: float | None, digits: int = 4) -> str:
+    """``v`` with ``digits`` significant digits (exponent form outside [1e-3, 1e5)); ``-`` for
+    none, ``inf``/``-inf``/``nan`` for those.
+
+    Parameters
+    ----------
+    v : float or None
+        The number.
+    digits : int
+        Significant digits.
+    """
+    if v is None:
+        return "-"
+    if not math.isfinite(v):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    if v == 0:
+        return "0"
+    return f"{v:.{digits}g}" if 1e-3 <= abs(v) < 1e5 else f"{v:.{digits - 1}e}"
