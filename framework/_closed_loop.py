@@ -10,12 +10,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ._controllers import Controller
 from ._delay import Delay
 from ._domains import Domain, physical_mask, positive
+from ._numbers import real_array
 from ._structures import Structure
 from .errors import ModelError
 
@@ -52,6 +54,8 @@ class ClosedLoopBatch:
     E : (N, n_cl, l) disturbance input ``E_cl``.
     U : (N, r, n_cl) map from state to actuator position (after the delay).
     Uc : (N, r, n_cl) map from state to controller command (before the delay).
+    G : (N, n_cl, n_y) input of the sensor noise (into the controller's states), or None for a
+        loop without sensor noise (its spectral density is ``loop.sensor_noise``).
     """
 
     A: np.ndarray
@@ -60,6 +64,7 @@ class ClosedLoopBatch:
     Uc: np.ndarray
     loop: ClosedLoop
     params: Mapping[str, np.ndarray]
+    G: np.ndarray | None = None
 
     def output_map(self, names: Sequence[str]) -> np.ndarray:
         """Rows ``C_cl`` (N, len(names), n_cl) giving the named responses from the state."""
@@ -82,6 +87,31 @@ class ClosedLoopBatch:
             else:
                 rows.append(plant_rows[nm])
         return np.stack(rows, axis=1)
+
+
+def _sensor_noise(value: Any, sensors: Sequence[str], D: np.ndarray) -> np.ndarray | None:
+    """The sensor noise's spectral density as an (n_y, n_y) matrix (None for none), checked."""
+    if value is None:
+        return None
+    ny = len(sensors)
+    arr = real_array("sensor_noise", value, "a spectral density: a number >= 0 for every "
+                     f"sensor, one per sensor ({ny}) or an ({ny}, {ny}) matrix")
+    if arr.ndim == 0:
+        arr = float(arr) * np.eye(ny)
+    elif arr.ndim == 1 and arr.shape == (ny,):
+        arr = np.diag(arr)
+    if arr.shape != (ny, ny) or not np.all(np.isfinite(arr)) or not np.allclose(arr, arr.T):
+        raise ModelError(f"sensor_noise {value!r} must be a finite number >= 0, {ny} of them "
+                         f"(one per sensor {tuple(sensors)}) or a symmetric ({ny}, {ny}) matrix")
+    if np.linalg.eigvalsh(arr).min() < -1e-12 * max(1.0, np.abs(arr).max()):
+        raise ModelError(f"sensor_noise {value!r} is not positive semi-definite: a spectral "
+                         "density cannot be negative")
+    if arr.any() and np.any(D):
+        raise ModelError("sensor noise through a controller with a direct feedthrough (D != 0, "
+                         "a static gain) puts white noise into the command, whose RMS is "
+                         "infinite; give a strictly proper controller (an observer-based LQG) "
+                         "or no sensor_noise")
+    return arr
 
 
 def _check_parts(structure: object, controller: object, delay: object) -> None:
@@ -112,6 +142,11 @@ class ClosedLoop:
     delay : Delay, optional
         Pade model of the loop delay between controller and actuators (one Pade block per
         actuator channel); None for no delay.
+    sensor_noise : float, (n_y,) or (n_y, n_y) array, optional
+        Two-sided spectral density of white noise added to the sensors' signals (the same
+        convention as the excitation's: it enters the covariance as ``2 pi G S_v G^T``); a
+        number is the same for every sensor.  The noise drives the controller's states, so the
+        RMS responses count it; the controller must be strictly proper.  None (default): none.
 
     Notes
     -----
@@ -121,10 +156,11 @@ class ClosedLoop:
     """
 
     def __init__(self, structure: Structure, controller: Controller,
-                 delay: Delay | None = None) -> None:
+                 delay: Delay | None = None, *, sensor_noise: Any = None) -> None:
         _check_parts(structure, controller, delay)
         structure.check_outputs(controller.sensors)
         real = controller.realization()
+        self._sensor_noise = _sensor_noise(sensor_noise, controller.sensors, real.D)
         if real.D.shape[0] != structure.n_inputs:
             raise ModelError(
                 f"controller has {real.D.shape[0]} outputs but the structure has "
@@ -145,7 +181,13 @@ class ClosedLoop:
                           + real.A.shape[0])
 
     def __repr__(self) -> str:
-        return f"ClosedLoop({self.structure!r}, {self.controller!r}, {self.delay!r})"
+        noise = "" if self._sensor_noise is None else ", sensor_noise=..."
+        return f"ClosedLoop({self.structure!r}, {self.controller!r}, {self.delay!r}{noise})"
+
+    @property
+    def sensor_noise(self) -> np.ndarray | None:
+        """Spectral density (n_y, n_y) of the noise on the sensors, or None (fixed)."""
+        return self._sensor_noise
 
     @property
     def structure(self) -> Structure:
@@ -256,4 +298,8 @@ class ClosedLoop:
         A[:, sk, :] += Bk @ Y
         E = np.zeros((N, ncl, plant.E.shape[2]))
         E[:, sz, :] = plant.E
-        return ClosedLoopBatch(A=A, E=E, U=U, Uc=Uc, loop=self, params=p)
+        G = None
+        if self._sensor_noise is not None:  # y + v into the controller (D_k = 0: no further)
+            G = np.zeros((N, ncl, Bk.shape[1]))
+            G[:, sk, :] = Bk
+        return ClosedLoopBatch(A=A, E=E, U=U, Uc=Uc, loop=self, params=p, G=G)

@@ -209,37 +209,32 @@ def _table9_accel_g200(record: Any, siblings: Sequence[Any]) -> str:
             "the instability region left out. The row shows our most probable point.")
 
 
-def _table10_state(record: Any, siblings: Sequence[Any]) -> str:
+def _table9_state_p(record: Any, siblings: Sequence[Any]) -> str:
     beta = _beta_of(record, siblings)
-    extra = {} if beta is None else beta.extra
-    cos = extra.get("pattern_cosine")
-    best = "" if cos is None else f" (best cosine {cos:.2f})"
-    ours = "" if beta is None else f" (index {beta.paper:.4g}, ours {beta.computed:.4g})"
-    return ("Not explained: no design point of ours has the paper's importance pattern" + best
-            + ", and we have no reading of the compensator or of the limit state that gives the "
-            "paper's point" + ours + ". The row shows our most probable point.")
-
-
-def _claim_control_state(record: Any, siblings: Sequence[Any]) -> str:
-    u5, usf = record.extra.get("rms_u"), record.extra.get("rms_u_state_feedback_g200")
-    known = ""
-    if u5 and usf:
-        needed = u5 / (1.0 - record.paper / 100.0)
-        known = (f" Our state-feedback loop's nominal RMS control is {usf:.4g}; "
-                 f"{record.paper:g} % would need {needed:.4g} ({100 * (needed / usf - 1):+.0f} %).")
-    return ("Not explained: the text gives one figure for both gamma-200 controllers; ours "
-            "agrees for the acceleration loop but not for the state-feedback one." + known
-            + " It goes the same way as Table 10's unexplained state-feedback gap (our index "
-            "above the paper's): the paper's state-feedback compensator seems to command more "
-            "control than ours; we have no reading of its recipe that gives it.")
+    if beta is None:
+        return GENERIC_REASON_PREFIX + ")."
+    own = float(standard_normal.cdf(-beta.paper))
+    return (f"Read as a misprint: the paper's p is not the probability of its own index "
+            f"(Phi(-{beta.paper:.4g}) = {own:.4g}; its {record.paper:.4g} would be an index of "
+            f"{_index(record.paper):.3g}, and a second-order correction this large would need "
+            f"curvatures the point does not have). Ours has the paper's index ({beta.computed:.4g})"
+            " and importance pattern, and the probability that goes with it.")
 
 
 def _claim_1ms(record: Any, siblings: Sequence[Any]) -> str:
     how = ("kept as designed for 36 ms" if record.quantity.endswith("_kept")
            else "redesigned for 1 ms")
-    return (f"Not reproduced: for a 1 ms mean delay the text gives {record.paper:.4g}; ours is "
-            f"{record.computed:.2g} with the compensator {how}. The loop remains far from that "
-            "safe either way, and we have no reading that gives the paper's numbers.")
+    cap = float(standard_normal.cdf(-10.0))
+    return (f"Not reproduced: for a 1 ms mean delay (c.o.v. 10 %) the text gives "
+            f"{record.paper:.4g}; ours is {record.computed:.2g} with the compensator {how}, and "
+            "crude Monte Carlo of the same model agrees. These loops fail through the mismatch "
+            "of the random building with its nominal model (masses and stiffnesses), not "
+            "through the delay, whose importance is 0 at their design points; even without any "
+            "delay the acceleration LQG fails that often. The paper's numbers look like the "
+            "probability of the Gaussian delay itself turning negative, P(tau < 0) = Phi(-10) = "
+            f"{cap:.3g} (gamma 5000 within 2 %; gamma 200's index of 12.1 lies beyond it), as if "
+            "only the delay were random; we have no reading that gives them with the building "
+            "random.")
 
 
 _SERIES_IMPORTANCE = (
@@ -268,12 +263,10 @@ _RULES: tuple[_Rule, ...] = (
     _Rule("8", "*", "importance_*", "series", _SERIES_IMPORTANCE),
     _Rule("9", "accel_feedback_g200", "*", "*", _table9_accel_g200),
     _Rule("9", "accel_feedback_g5000", "beta|p", "*", _table9_g5000),
-    _Rule("9", "state_feedback_g200", "beta|p", "*", _compensator),
-    _Rule("10", "state_feedback_g200", "*", "*", _table10_state),
+    _Rule("9", "state_feedback_g200", "p", "*", _table9_state_p),
+    _Rule("9", "state_feedback_g200", "beta", "*", _compensator),
     _Rule("10", "accel_feedback_*", "beta|p", "*", _compensator),
     _Rule("10", "accel_feedback_g200", "importance_*", "*", _table10_accel_importance),
-    _Rule("text", "accel_feedback_g5000", "rms_control_reduction_percent_vs_state_feedback_g200",
-          "*", _claim_control_state),
     _Rule("text", "accel_feedback_*", "p_instability_tau_1ms_*", "*", _claim_1ms),
 )
 

@@ -210,7 +210,9 @@ def build_controller(ck: Checker, rec: ControllerRecord, structure: Structure,
                  f"structure has {structure.n_inputs} actuator channel"
                  f"{'s' if structure.n_inputs != 1 else ''}; give one row per actuator")
         return None
-    loop = attempt(ck, rec.path, ClosedLoop, structure, controller, delay)
+    noise = rec.values.get("sensor_noise")
+    loop = attempt(ck, rec.path + (("sensor_noise",) if noise is not None else ()), ClosedLoop,
+                   structure, controller, delay, sensor_noise=noise)
     return None if loop is None else (controller, loop)
 
 

@@ -129,11 +129,18 @@ def _check_controller(ck: Checker, name: str, value: Any, path: Path,
     if kind is None:
         return None
     required, optional = CONTROLLER_KINDS[kind]
-    t = ck.table(value, path, allowed=("kind", *required, *optional), required=required)
+    t = ck.table(value, path, allowed=("kind", *required, *optional, "sensor_noise"),
+                 required=required)
     if t is None or any(k not in t for k in required):
         return None
     before = ck.count()
     values: dict[str, Any] = {}
+    if "sensor_noise" in t:  # its size is checked against the sensors when the loop is built
+        v = t["sensor_noise"]
+        what = "the sensor noise's spectral density"
+        values["sensor_noise"] = (ck.vector(v, (*path, "sensor_noise"), what=what)
+                                  if isinstance(v, list) else
+                                  ck.number(v, (*path, "sensor_noise"), low=0.0, what=what))
     if "sensors" in t:  # checked against the structure's responses when it is built
         s = t["sensors"]
         if isinstance(s, str):

@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 
 from ._blocks import map_chunks
 from ._closed_loop import ClosedLoop, ClosedLoopBatch
@@ -18,7 +19,7 @@ from ._lyapunov import output_variance_batch, solve_lyapunov_batch
 from ._numbers import real_array
 from .errors import ModelError
 
-__all__ = ["check_spectral_density", "rms", "stationary_covariance"]
+__all__ = ["check_spectral_density", "disturbances", "rms", "stationary_covariance"]
 
 
 _SPECTRAL_DENSITY = ("give a real number >= 0 (two-sided, 1 in the paper) or a symmetric "
@@ -73,6 +74,24 @@ def check_spectral_density(S: Any, n_disturbances: int) -> np.ndarray:
     return arr
 
 
+def disturbances(batch: ClosedLoopBatch, spectral_density: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The loop's white-noise inputs and their spectral density: the excitation's ``(E, S)``,
+    with the sensor noise's columns ``G`` and density appended where the loop has it.
+
+    Parameters
+    ----------
+    batch : ClosedLoopBatch
+        The assembled loop.
+    spectral_density : float or (l, l) array
+        Two-sided spectral density S of the excitation.
+    """
+    S = check_spectral_density(spectral_density, batch.E.shape[2])
+    if batch.G is None:
+        return batch.E, S
+    return (np.concatenate([batch.E, batch.G], axis=2),
+            scipy.linalg.block_diag(S, batch.loop.sensor_noise))
+
+
 def stationary_covariance(batch: ClosedLoopBatch, spectral_density: Any = 1.0) -> np.ndarray:
     """Stationary state covariance (N, n_cl, n_cl); rows of unstable samples are +inf.
 
@@ -82,8 +101,8 @@ def stationary_covariance(batch: ClosedLoopBatch, spectral_density: Any = 1.0) -
     spectral_density : float or (l, l) array
         Two-sided spectral density S of the excitation.
     """
-    S = check_spectral_density(spectral_density, batch.E.shape[2])
-    Q = 2.0 * np.pi * batch.E @ S @ np.swapaxes(batch.E, 1, 2)
+    E, S = disturbances(batch, spectral_density)
+    Q = 2.0 * np.pi * E @ S @ np.swapaxes(E, 1, 2)
     finite = np.flatnonzero(np.all(np.isfinite(batch.A), axis=(1, 2)))
     X = np.full(batch.A.shape, np.inf)
     if finite.size:
@@ -119,7 +138,7 @@ def rms(loop: ClosedLoop, params: Mapping[str, Any], outputs: Sequence[str],
     X = np.column_stack([np.broadcast_to(v, (n,)) for v in p])
     def block(xb: np.ndarray) -> np.ndarray:  # assembly and modal variances, block by block
         batch = loop.assemble(dict(zip(keys, xb.T, strict=True)))
-        S = check_spectral_density(spectral_density, batch.E.shape[2])
-        return np.sqrt(output_variance_batch(batch.A, batch.E, S, batch.output_map(outputs)))
+        E, S = disturbances(batch, spectral_density)
+        return np.sqrt(output_variance_batch(batch.A, E, S, batch.output_map(outputs)))
 
     return map_chunks(block, X)

@@ -22,7 +22,7 @@ from ._limit_states import (
     one_point,
 )
 from ._lyapunov import solve_lyapunov_batch
-from ._response import check_spectral_density, spectral_density_values
+from ._response import disturbances, spectral_density_values
 from ._response import rms as response_rms
 from ._sensitivities import (
     matrix_derivatives_x,
@@ -136,8 +136,8 @@ class RMSResponse(LoopLimitState):
     def _pieces(self, q: Batch) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """State matrices, excitation terms ``2 pi E S E^T`` and the output row of a batch."""
         batch = self.loop.assemble(q)
-        S = 2.0 * np.pi * check_spectral_density(self.spectral_density, batch.E.shape[2])
-        Q = batch.E @ S @ np.swapaxes(batch.E, 1, 2)
+        E, S = disturbances(batch, self.spectral_density)
+        Q = 2.0 * np.pi * E @ S @ np.swapaxes(E, 1, 2)
         return batch.A, Q, batch.output_map([self.output])[:, 0, :]
 
     def gradient_balanced(self, p: Batch, scaling: np.ndarray | None

@@ -264,7 +264,7 @@ def building_results(building_means):
     out = {}
     for name, (sensors, gamma) in designs.items():
         ctrl = dz.lqg(S, building_means, sensors, gamma=gamma, delay=Delay("tau"))
-        loop = ClosedLoop(S, ctrl, Delay("tau"))
+        loop = ClosedLoop(S, ctrl, Delay("tau"), sensor_noise=1 / 25)  # the filter's own noise
         eig = np.linalg.eigvals(loop.assemble(p).A[0])
         out[name] = (ctrl, eig, rms(loop, building_means, ["x3", "u"])[0])
     uncontrolled = ClosedLoop(S, StaticGain(np.zeros(6), dz.state_sensors(S)))
@@ -287,9 +287,9 @@ def test_building_text_claims(building_results):
     x3_5000, u_5000 = building_results["accel_feedback_g5000"][2]
     assert 1 - x3_5000 / x3_unc == pytest.approx(0.47, abs=0.01)  # achieved 46.8 %
     u_200 = building_results["accel_feedback_g200"][2][1]
-    assert 1 - u_5000 / u_200 == pytest.approx(0.65, abs=0.01)  # achieved 64.8 %
+    assert 1 - u_5000 / u_200 == pytest.approx(0.65, abs=0.01)  # achieved 64.9 %
     u_sf = building_results["state_feedback_g200"][2][1]
-    assert 1 - u_5000 / u_sf == pytest.approx(0.65, abs=0.05)  # achieved 60.7 %
+    assert 1 - u_5000 / u_sf == pytest.approx(0.65, abs=0.01)  # achieved 64.5 %
 
 
 def test_building_nominal_rms_below_the_table_thresholds(building_results):

@@ -54,11 +54,14 @@ def test_threedof_gaps_all_have_a_known_reason(threedof):
               for r in outside}
     series = by_key[("8", "accel_feedback_g200", "series", "p")]
     assert "three design points" in series.extra["gap_reason"]
-    assert "Not explained" in by_key[("10", "state_feedback_g200", None, "beta")].extra[
-        "gap_reason"]
-    # Table 9's small gaps quote the nominal-RMS change the beta record carries
-    t9 = by_key[("9", "state_feedback_g200", None, "beta")]
-    assert f"{t9.extra['rms_change_for_paper_beta_percent']:+.1f} %" in t9.extra["gap_reason"]
+    # with the sensor noise counted, Table 10's state-feedback row is the paper's, and Table 9's
+    # index; the probability printed beside that index is not its own
+    assert not any(r.table == "10" and r.controller == "state_feedback_g200" for r in outside)
+    assert ("9", "state_feedback_g200", None, "beta") not in by_key
+    assert "misprint" in by_key[("9", "state_feedback_g200", None, "p")].extra["gap_reason"]
+    # the small gaps quote the nominal-RMS change the beta record carries
+    t10 = by_key[("10", "accel_feedback_g5000", None, "beta")]
+    assert f"{t10.extra['rms_change_for_paper_beta_percent']:+.1f} %" in t10.extra["gap_reason"]
 
 
 @pytest.mark.slow

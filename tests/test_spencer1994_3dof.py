@@ -113,8 +113,11 @@ def test_rms_failure_of_gamma200_accel_loop_contains_its_likeliest_instability(t
 def test_g5000_rms_control_takes_the_road_to_instability():
     """The acceleration loop at g = 5000: the RMS control action has a second design point
     (beta 3.72) on the road to instability that only the nested pilot's failing point leads
-    to; without it SORM gave 7.77e-4, against Monte Carlo's 9.53e-4 +- 3 % (1e6 samples)."""
+    to.  With the sensor noise counted, SORM gives 9.93e-4 over both, crude Monte Carlo
+    1.133e-3 [1.068e-3, 1.201e-3] (1e6 samples, seed 11): 12 % more, the part of the road to
+    instability the nested search does not pursue (docs/architecture.md, known gaps)."""
     res = robustrel.analyze(sp.threedof_problem("accel_feedback_g5000", "rms_control"), "sorm")
     betas = sorted(p.beta for p in res.design_points)
-    assert betas[0] == pytest.approx(3.248, abs=2e-3) and len(betas) >= 2, betas
-    assert 8.8e-4 < res.failure_probability < 1.0e-3
+    assert betas[0] == pytest.approx(3.228, abs=2e-3) and len(betas) >= 2, betas
+    assert betas[1] == pytest.approx(3.720, abs=5e-3), betas
+    assert 9.6e-4 < res.failure_probability < 1.133e-3

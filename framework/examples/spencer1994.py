@@ -250,18 +250,30 @@ def threedof_controller(name: str, *, design_delay: float | None = None,
                delay=Delay("tau", order=pade_order))
 
 
-def threedof_loop(controller: str | Controller, *, pade_order: int = 3) -> ClosedLoop:
-    """The random building under a fixed controller through a Pade block of the random delay.
+#: Spectral density of the noise on every sensor of the three-story loops: the ground
+#: acceleration's (1) over the ratio of 25 the paper states for the Kalman filters.  The paper's
+#: RMS responses count it: with it, Table 10's state-feedback row (4.450 against 4.446, the same
+#: importance factors), Table 9's (2.431 against 2.432) and the text's 65 % come out.
+THREEDOF_SENSOR_NOISE = 1.0 / 25.0
+
+
+def threedof_loop(controller: str | Controller, *, pade_order: int = 3,
+                  sensor_noise: float | None = THREEDOF_SENSOR_NOISE) -> ClosedLoop:
+    """The random building under a fixed controller through a Pade block of the random delay,
+    its sensors' noise driving the controller.
 
     Parameters
     ----------
     controller : str or Controller
-        A controller of section 3.2, or any.
+        A controller of section 3.2, or any strictly proper one (or give ``sensor_noise=None``).
     pade_order : int
         Order of the Pade model of the delay.
+    sensor_noise : float or None
+        Spectral density of the noise on every sensor (:data:`THREEDOF_SENSOR_NOISE`).
     """
     ctrl = threedof_controller(controller) if isinstance(controller, str) else controller
-    return ClosedLoop(ShearBuilding(3), ctrl, Delay("tau", order=pade_order))
+    return ClosedLoop(ShearBuilding(3), ctrl, Delay("tau", order=pade_order),
+                      sensor_noise=sensor_noise)
 
 
 def threedof_limit_state(limit_state: str, loop: ClosedLoop, controller: str) -> LimitState:
