@@ -92,14 +92,19 @@ def nominal_loop(loop: ClosedLoop, nominal: Mapping[str, float], outputs: Sequen
         Of the excitation, for the RMS responses.
     """
     point = {k: np.array([v]) for k, v in nominal.items()}
-    A = loop.assemble(point).A[0]
+    batch = loop.assemble(point)
     names = _nominal_outputs(loop, outputs)
-    values = rms(loop, point, names, spectral_density)[0]
-    poles = _poles(A)
-    return {"poles": poles, "n_states": int(A.shape[0]),
+    rows = batch.output_map(names)[0]
+    same: dict[bytes, list[str]] = {}  # one response under two names (x and x1) listed once
+    for n, row in zip(names, rows, strict=True):
+        same.setdefault(row.tobytes(), []).append(n)
+    groups = list(same.values())
+    values = rms(loop, point, [g[0] for g in groups], spectral_density)[0]
+    poles = _poles(batch.A[0])
+    return {"poles": poles, "n_states": int(batch.A.shape[1]),
             "stable": all(p["stable"] for p in poles),
-            "rms": [{"output": n, "value": number(float(v))}
-                    for n, v in zip(names, values, strict=True)]}
+            "rms": [{"output": " = ".join(g), "value": number(float(v))}
+                    for g, v in zip(groups, values, strict=True)]}
 
 
 def sample_batch(space: ParameterSpace, n: int, seed: int) -> dict[str, np.ndarray]:
