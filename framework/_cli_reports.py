@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import tempfile
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,11 @@ def run_report(pf: Any, rows: Sequence[Any], folder: str, *, command: str,
         failures = {r.backend: ("error", r.error, r.wall_s) for r in mine if r.result is None}
         judged = judge([r.backend for r in mine], results, failures,
                        case={"controller": controller, "limit_state": limit_state})
+        errors = {r.backend: r for r in mine if r.error and r.result is not None}
+        judged = [row if row.backend not in errors else replace(  # a partial answer: its error
+            row, status="error", agreement="failed", wall_s=errors[row.backend].wall_s,
+            message="; ".join(m for m in (errors[row.backend].error, row.message) if m))
+            for row in judged]
         cases.append(ReportCase(controller, limit_state, problem, tuple(judged)))
     return write_html_report(folder, title=f"run {pf.title}", command=command, space=pf.space,
                              loops=pf.loops, cases=cases, n_samples=n_samples, seed=pf.seed)

@@ -307,7 +307,20 @@ def gap_reason(record: Any, siblings: Sequence[Any] = ()) -> str:
             f"{record.paper:.4g}, outside the stated tolerance ({tolerance_text(record)}).")
 
 
-def annotate(records: Sequence[Any]) -> None:
+#: The method whose answers the recorded reasons explain (the paper's own).
+REASONS_METHOD = "sorm"
+
+
+def _other_method(record: Any, method: str) -> str:
+    return (f"The paper's numbers are SORM's (PROBAN's); these are the back-end {method!r}'s, "
+            "which differ from SORM by what that method leaves out or adds (FORM: the "
+            "curvature at the design point; a sampler: its own error and every design point). "
+            "The reasons "
+            f"recorded for the {REASONS_METHOD!r} reproduction do not apply; rerun with "
+            f"--method {REASONS_METHOD} to read them.")
+
+
+def annotate(records: Sequence[Any], method: str = REASONS_METHOD) -> None:
     """Add ``within_tolerance``, ``tolerance`` and, outside it, ``gap_reason`` to each record's
     ``extra`` (in place).
 
@@ -315,10 +328,17 @@ def annotate(records: Sequence[Any]) -> None:
     ----------
     records : sequence of Record
         The records of a reproduction.
+    method : str
+        The back-end of its analyses: the recorded reasons explain SORM's answers, so the
+        analyses' gaps of another method get a reason saying so.
     """
     for r in records:
         ok = within_tolerance(r)
         r.extra["within_tolerance"] = ok
         r.extra["tolerance"] = tolerance_text(r)
-        if not ok:
-            r.extra["gap_reason"] = gap_reason(r, records)
+        if ok:
+            continue
+        analysed = _kind(r.quantity) != "other"  # an index, a probability or a factor
+        r.extra["gap_reason"] = (_other_method(r, method)
+                                 if analysed and method != REASONS_METHOD
+                                 else gap_reason(r, records))

@@ -76,8 +76,8 @@ def _nominal_outputs(loop: ClosedLoop, asked: Sequence[str]) -> list[str]:
     return list(dict.fromkeys([*asked, *disp, *control]))
 
 
-def nominal_loop(loop: ClosedLoop, nominal: Mapping[str, float], outputs: Sequence[str],
-                 spectral_density: Any) -> dict[str, Any]:
+def nominal_loop(loop: ClosedLoop, nominal: Mapping[str, float], outputs: Mapping[str, Any],
+                 spectral_density: Any, *, show: Any = str) -> dict[str, Any]:
     """The closed loop at the mean parameters: its poles and RMS responses.
 
     Parameters
@@ -86,25 +86,30 @@ def nominal_loop(loop: ClosedLoop, nominal: Mapping[str, float], outputs: Sequen
         The closed loop.
     nominal : mapping
         The mean parameters.
-    outputs : sequence of str
-        Responses the limit states read (listed first).
+    outputs : mapping name -> spectral density
+        Responses the limit states read (listed first), each under its limit state's
+        excitation.
     spectral_density : float or array
-        Of the excitation, for the RMS responses.
+        Of the excitation, for the other responses.
+    show : callable
+        How a spectral density is written.
     """
     point = {k: np.array([v]) for k, v in nominal.items()}
     batch = loop.assemble(point)
-    names = _nominal_outputs(loop, outputs)
+    names = _nominal_outputs(loop, list(outputs))
     rows = batch.output_map(names)[0]
     same: dict[bytes, list[str]] = {}  # one response under two names (x and x1) listed once
     for n, row in zip(names, rows, strict=True):
         same.setdefault(row.tobytes(), []).append(n)
-    groups = list(same.values())
-    values = rms(loop, point, [g[0] for g in groups], spectral_density)[0]
+    table = []
+    for g in same.values():
+        density = next((outputs[n] for n in g if n in outputs), spectral_density)
+        value = float(rms(loop, point, [g[0]], density)[0, 0])
+        table.append({"output": " = ".join(g), "value": number(value),
+                      "density": show(density)})
     poles = _poles(batch.A[0])
     return {"poles": poles, "n_states": int(batch.A.shape[1]),
-            "stable": all(p["stable"] for p in poles),
-            "rms": [{"output": " = ".join(g), "value": number(float(v))}
-                    for g, v in zip(groups, values, strict=True)]}
+            "stable": all(p["stable"] for p in poles), "rms": table}
 
 
 def sample_batch(space: ParameterSpace, n: int, seed: int) -> dict[str, np.ndarray]:
@@ -185,8 +190,9 @@ def _row_cells(r: ComparisonRow) -> dict[str, Any]:
 
 
 def limit_state_section(key: str, name: str, problem: ReliabilityProblem,
-                        rows: Sequence[ComparisonRow], batch: Mapping[str, np.ndarray], *,
-                        poles: tuple[np.ndarray, np.ndarray] | None = None) -> dict[str, Any]:
+                        rows: Sequence[ComparisonRow], batch: Mapping[str, np.ndarray] | None,
+                        *, poles: tuple[np.ndarray, np.ndarray] | None = None
+                        ) -> dict[str, Any]:
     """One limit state of one controller: the comparison, design points and figures.
 
     Parameters
@@ -199,12 +205,11 @@ def limit_state_section(key: str, name: str, problem: ReliabilityProblem,
         The problem analysed.
     rows : sequence of ComparisonRow
         Every back-end's answer, classed.
-    batch : mapping
-        The Monte Carlo sample of the figures.
+    batch : mapping or None
+        The Monte Carlo sample of the figures (None: no figure of the response).
     poles : (cloud, nominal), optional
         The sample's and the mean's closed-loop eigenvalues (for a stability limit state).
     """
-    values, threshold, above, xlabel = _response(problem, batch)
     ref = _reference(rows)
     points = _design_points(ref, problem.space) if ref else {"points": [], "rows": []}
     section: dict[str, Any] = {
@@ -213,12 +218,10 @@ def limit_state_section(key: str, name: str, problem: ReliabilityProblem,
         "rows": [_row_cells(r) for r in rows], "design_points": points,
         "design_point_source": f"back-end {ref.backend}, {ref.method}" if ref else "",
         "design_point_method": ref.method if ref else "",
-        "distribution": distribution_svg(
-            values, _tail_points(rows), threshold=threshold, above=above, xlabel=xlabel,
-            title=f"{name}: distribution of the response",
-            prefix=f"{key}-cdf"),
-        "n_unbounded": int(np.count_nonzero(~np.isfinite(values))), "n_samples": len(values),
+        "distribution": None, "n_unbounded": 0, "n_samples": 0, "unbounded": "",
         "importance": None, "pole_cloud": None, "poles_off_left": 0}
+    if batch is not None:
+        section.update(_distribution(key, name, problem, rows, batch))
     if ref is not None and ref.result is not None and ref.result.design_points:
         groups = [(f"#{k} {dp.label} (beta {dp.beta:.3g})", dp.importance)
                   for k, dp in enumerate(ref.result.design_points, start=1)]
@@ -227,16 +230,37 @@ def limit_state_section(key: str, name: str, problem: ReliabilityProblem,
         section["importance"] = importance_svg(groups, title="squared importance factors",
                                                prefix=f"{key}-imp")
     if poles is not None and isinstance(problem.limit_state, Stability):
-        loop = problem.limit_state.loop
-        at_points = []
-        if ref is not None and ref.result is not None:
-            for k, dp in enumerate(ref.result.design_points, start=1):
-                point = {n: np.array([v]) for n, v in {**problem.nominal,
-                                                        **dp.coordinates}.items()}
-                at_points.append((f"design point #{k} (beta {dp.beta:.3g})",
-                                  np.linalg.eigvals(loop.assemble(point).A[0])))
-        svg, n_left = pole_cloud_svg(poles[0], poles[1], at_points,
-                                     title="closed-loop poles of the samples",
-                                     prefix=f"{key}-poles")
-        section.update(pole_cloud=svg, poles_off_left=n_left)
+        section.update(_pole_figure(key, problem, ref, poles))
     return section
+
+
+def _distribution(key: str, name: str, problem: ReliabilityProblem,
+                  rows: Sequence[ComparisonRow], batch: Mapping[str, np.ndarray]
+                  ) -> dict[str, Any]:
+    values, threshold, above, xlabel = _response(problem, batch)
+    unbounded = ("are unstable: their RMS is infinite and the curve stops short of 1"
+                 if isinstance(problem.limit_state, RMSResponse)
+                 else "gave no finite value: the curve stops short of 1")
+    return {"distribution": distribution_svg(
+                values, _tail_points(rows), threshold=threshold, above=above, xlabel=xlabel,
+                title=f"{name}: distribution of the response", prefix=f"{key}-cdf"),
+            "n_unbounded": int(np.count_nonzero(~np.isfinite(values))),
+            "n_samples": len(values), "unbounded": unbounded}
+
+
+def _pole_figure(key: str, problem: ReliabilityProblem, ref: ComparisonRow | None,
+                 poles: tuple[np.ndarray, np.ndarray]) -> dict[str, Any]:
+    loop = problem.limit_state.loop
+    at_points = []
+    if ref is not None and ref.result is not None:
+        for k, dp in enumerate(ref.result.design_points, start=1):
+            point = {n: np.array([v]) for n, v in {**problem.nominal,
+                                                    **dp.coordinates}.items()}
+            A = loop.assemble(point).A[0]
+            if np.isfinite(A).all():
+                at_points.append((f"design point #{k} (beta {dp.beta:.3g})",
+                                  np.linalg.eigvals(A)))
+    svg, n_left = pole_cloud_svg(poles[0], poles[1], at_points,
+                                 title="closed-loop poles of the samples",
+                                 prefix=f"{key}-poles")
+    return {"pole_cloud": svg, "poles_off_left": n_left}

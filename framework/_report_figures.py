@@ -70,12 +70,12 @@ def distribution_svg(values: np.ndarray, tail_points: Sequence[Mapping[str, Any]
                 continue
             colour = f"C{k % 10}"
             marker = _MARKERS.get(str(tp.get("method")), "s")
-            label = plain(f"{tp['label']}: p = {p:.3g}")
+            label = plain(f"{tp['label']}: p = {p:.3g}").lstrip("_")  # '_x' hides in legends
             style = {"color": colour, "mfc": "none", "mew": 1.4,
                      "ms": max(12 - 2.5 * k, 4)}  # hollow, smaller each: all seen where they meet
             ax.plot([threshold], [1 - p if above else p], marker, label=label, **style)
             ci = tp.get("ci")
-            if ci is not None:
+            if ci is not None and float(ci[0]) <= p <= float(ci[1]):
                 lo, hi = float(ci[0]), float(ci[1])
                 bx.errorbar([threshold], [p], yerr=[[p - max(lo, p * 1e-3)], [hi - p]],
                             fmt=marker, capsize=3, **style)

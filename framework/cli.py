@@ -191,7 +191,9 @@ def _write_rows(rows: Sequence[Any], args: argparse.Namespace, problems: dict[An
     if args.markdown:
         files = write_markdown(rows, args.markdown, title=f"robustrel compare {args.example}")
         print(f"wrote {', '.join(str(f) for f in files)}")
-    if args.html and rows:
+    if args.html and not rows:
+        print("no comparison finished: no HTML report written")
+    elif args.html:
         from ._cli_reports import compare_report
 
         page = compare_report(rows, problems, args.html, example=args.example,
@@ -295,7 +297,9 @@ def _print_run(rows: Sequence[Any], args: argparse.Namespace, fmt: Any, elapsed:
     if args.json:
         atomic_write_text(args.json, json.dumps([r.to_dict() for r in rows], indent=1))
         print(f"wrote {args.json}")
-    if args.html and rows:
+    if args.html and not rows:
+        print("no analysis finished: no HTML report written")
+    elif args.html:
         from ._cli_reports import run_report
 
         page = run_report(pf, rows, args.html, command=_command(args),
@@ -309,9 +313,9 @@ def _html_options(p: argparse.ArgumentParser, *, samples: bool = True) -> None:
     p.add_argument("--html", metavar="DIR", help="also write a self-contained HTML report "
                                                  "(one page, figures inline) in DIR")
     if samples:
-            p.add_argument("--html-samples", type=int, default=DEFAULT_SAMPLES, metavar="N",
-                       help="Monte Carlo samples per controller drawn for the report's figures "
-                            f"(default: {DEFAULT_SAMPLES})")
+        p.add_argument("--html-samples", type=int, default=DEFAULT_SAMPLES, metavar="N",
+                       help="Monte Carlo samples per controller drawn for the report's "
+                            f"figures (default: {DEFAULT_SAMPLES})")
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -26,9 +26,11 @@ import numpy as np
 
 from ._atomic import atomic_write_text
 from ._closed_loop import ClosedLoop
+from ._display import number
 from ._parameters import ParameterSpace
 from ._problem import ReliabilityProblem
-from ._report_content import limit_state_section, nominal_loop, number, parameter_rows, sample_batch
+from ._report_content import limit_state_section, nominal_loop, parameter_rows, sample_batch
+from ._report_figures import MAX_CLOUD_POINTS
 from ._rms_limit_states import RMSResponse
 from ._stability import Stability
 from .compare import AGREEMENT_CLASSES, ComparisonRow
@@ -86,8 +88,37 @@ def report_filename(title: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.]+", "-", title).strip("-.") + ".html"
 
 
-def _loop_of(problem: ReliabilityProblem) -> ClosedLoop | None:
-    return getattr(problem.limit_state, "loop", None)
+def _density_text(density: Any) -> str:
+    return (number(float(density)) if np.ndim(density) == 0
+            else np.array2string(np.asarray(density, dtype=float), precision=4))
+
+
+def _noise_text(loop: ClosedLoop) -> str:
+    Sv = loop.sensor_noise
+    if Sv is None:
+        return "none"
+    sensors = ", ".join(loop.controller.sensors)
+    if np.allclose(Sv, Sv[0, 0] * np.eye(len(Sv))):
+        return f"spectral density {number(float(Sv[0, 0]))} on each sensor ({sensors})"
+    return f"spectral density {_density_text(Sv)} on the sensors ({sensors})"
+
+
+#: Samples whose closed-loop eigenvalues are computed at once for the pole cloud.
+_CLOUD_BLOCK = 500
+
+
+def _pole_cloud(loop: ClosedLoop, batch: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The eigenvalues of as many samples as the cloud draws, block by block (finite ones)."""
+    n = len(next(iter(batch.values())))
+    take = max(1, min(n, MAX_CLOUD_POINTS // max(loop.n_states, 1)))
+    out = []
+    for start in range(0, take, _CLOUD_BLOCK):
+        A = loop.assemble({k: v[start:min(take, start + _CLOUD_BLOCK)]
+                           for k, v in batch.items()}).A
+        A = A[np.isfinite(A).all(axis=(1, 2))]
+        if len(A):
+            out.append(np.linalg.eigvals(A).ravel())
+    return np.concatenate(out) if out else np.zeros(0, dtype=complex)
 
 
 def _controller_section(index: int, name: str, loop: ClosedLoop, space: ParameterSpace,
@@ -95,32 +126,39 @@ def _controller_section(index: int, name: str, loop: ClosedLoop, space: Paramete
     rms_states = [c.problem.limit_state for c in cases
                   if isinstance(c.problem.limit_state, RMSResponse)]
     density = rms_states[0].spectral_density if rms_states else 1.0
+    asked = {s.output: s.spectral_density for s in rms_states}
     nominal = {n: float(v) for n, v in zip(space.names, space.means, strict=True)}
     section: dict[str, Any] = {
         "name": name, "key": f"c{index}", "controller": repr(loop.controller),
-        "nominal": nominal_loop(loop, nominal, [s.output for s in rms_states], density),
-        "unphysical": None, "spectral_density": (number(float(density)) if np.ndim(density) == 0
-                             else np.array2string(np.asarray(density), precision=4)),
-        "limit_states": []}
+        "sensor_noise": _noise_text(loop),
+        "nominal": nominal_loop(loop, nominal, asked, density, show=_density_text),
+        "unphysical": None, "limit_states": []}
     if not cases:
         return section
-    batch = sample_batch(space, n_samples, seed)
+    batch: Mapping[str, np.ndarray] | None = sample_batch(space, n_samples, seed)
     ok, why = loop.physical(batch)  # e.g. a negative mass drawn from a wide marginal
     if not ok.all():
-        batch = {k: np.asarray(v)[ok] for k, v in batch.items()}
+        batch = {k: np.asarray(v)[ok] for k, v in batch.items()} if ok.any() else None
         section["unphysical"] = {"n": int(np.count_nonzero(~ok)), "why": "; ".join(why)}
-    if not ok.any():
-        return section
     poles = None
-    if any(isinstance(c.problem.limit_state, Stability) for c in cases):
-        cloud = np.linalg.eigvals(loop.assemble(batch).A)
-        poles = (cloud, np.linalg.eigvals(loop.assemble(
+    if batch is not None and any(isinstance(c.problem.limit_state, Stability) for c in cases):
+        poles = (_pole_cloud(loop, batch), np.linalg.eigvals(loop.assemble(
             {k: np.array([v]) for k, v in nominal.items()}).A[0]))
     for k, case in enumerate(cases):
         section["limit_states"].append(limit_state_section(
             f"{section['key']}-{k}", case.limit_state, case.problem, case.rows, batch,
             poles=poles))
     return section
+
+
+def _difference(r: Any) -> str:
+    if r.quantity.startswith("importance_"):
+        return f"{r.computed - r.paper:+.1f} pt"
+    if r.paper == 0:
+        return f"{r.computed - r.paper:+.4g}"
+    if r.paper > 0 and abs(r.relative_difference) > 10:
+        return f"x {r.computed / r.paper:.3g}"
+    return f"{100 * r.relative_difference:+.2f} %"
 
 
 def _letter(k: int) -> str:
@@ -139,12 +177,7 @@ def _reproduction_rows(records: Sequence[Any]) -> list[dict[str, Any]]:
     out = []
     for r in records:
         extra = r.extra
-        if r.quantity.startswith("importance_"):
-            diff = f"{r.computed - r.paper:+.1f} pt"
-        elif r.paper > 0 and abs(r.relative_difference) > 10:
-            diff = f"x {r.computed / r.paper:.3g}"
-        else:
-            diff = f"{100 * r.relative_difference:+.2f} %"
+        diff = _difference(r)
         within = extra.get("within_tolerance")
         out.append({"table": r.table, "controller": r.controller,
                     "design_point": str(extra.get("design_point", "")),

@@ -422,5 +422,6 @@ def reproduce(example: str, **options: Any) -> list[Record]:
         raise ModelError(
             f"unknown example {example!r}; available: {sorted(_REPRODUCERS)}") from None
     records = fn(**options)
-    annotate(records)  # within_tolerance, tolerance and, outside it, gap_reason in extra
+    # within_tolerance, tolerance and, outside it, gap_reason in extra
+    annotate(records, options.get("method", "sorm"))
     return records

@@ -221,3 +221,32 @@ def test_samples_outside_the_physical_domain_are_left_out_of_the_figures_and_sai
     assert (f"{n_out} of the 300 samples drawn for the figures lie outside the physical domain"
             in text)
     assert not re.search(r"\bnan\b", text.split("<body>")[1], flags=re.IGNORECASE)
+
+
+def test_each_rms_response_is_shown_under_its_own_excitation(tmp_path):
+    loop, space = sp.sdof_loop("kalman"), sp.sdof_space()
+    problems = {"drift": rr.ReliabilityProblem(space, rr.RMSResponse(loop, "x", 0.018)),
+                "stroke": rr.ReliabilityProblem(space, rr.RMSResponse(loop, "u", 0.11,
+                                                                      spectral_density=4.0))}
+    cases = [ReportCase("kalman", n, p, tuple(compare(p, ["form"], case={
+        "controller": "kalman", "limit_state": n}))) for n, p in problems.items()]
+    text = write_html_report(tmp_path, title="densities", command="x", space=space,
+                             loops={"kalman": loop}, cases=cases, n_samples=100).read_text()
+    u = rr.rms(loop, dict(zip(space.names, space.means, strict=True)), ["u"], 4.0)[0, 0]
+    assert f'<td>u</td><td class="num">{u:.4g}</td><td class="num">4</td>' in text
+    assert '<td>x = x1</td><td class="num">' in text
+    assert "Sensor noise: none" in text
+
+
+def test_a_run_page_shows_a_partial_answer_with_its_error_as_failed(tmp_path):
+    from robustrel._cli_reports import run_report
+    from robustrel._problem_file_run import RunRow
+
+    pf = rr.load_problem_file(ROOT / "examples" / "spencer1994_sdof.toml")
+    (controller, limit_state), problem = next(iter(pf.problems.items()))
+    result = rr.analyze(problem, "form")
+    rows = [RunRow(controller, limit_state, "form", result,
+                   error="AnalysisError: budget of 10 evaluations exhausted", wall_s=1.5)]
+    text = run_report(pf, rows, str(tmp_path), command="x", n_samples=100).read_text()
+    assert "budget of 10 evaluations exhausted" in text
+    assert '<td class="agreement failed">failed</td>' in text

@@ -131,3 +131,14 @@ def test_a_large_compensator_gap_is_not_passed_off_as_small():
     r = _rec("beta", 2.0, 2.02, controller="state_feedback_g200",
              rms_change_for_paper_beta_percent=-1.0, pattern_cosine=0.99)
     assert "-1.0 %" in gaps.gap_reason(r)
+
+
+def test_the_reasons_for_sorm_are_not_given_to_another_methods_gaps():
+    records = reproduce("spencer1994-sdof", method="form")
+    outside = [r for r in records if not r.extra["within_tolerance"]]
+    assert outside  # FORM leaves out the curvature the paper's SORM indices have
+    for r in outside:
+        if r.table == "3":
+            continue  # the nominal RMS involves no analysis
+        assert "'form'" in r.extra["gap_reason"] and "do not apply" in r.extra["gap_reason"]
+        assert "second design point" not in r.extra["gap_reason"]
