@@ -107,10 +107,14 @@ def _noise_text(loop: ClosedLoop) -> str:
 _CLOUD_BLOCK = 500
 
 
+def _cloud_samples(loop: ClosedLoop, n: int) -> int:
+    """How many of ``n`` samples the pole cloud draws (at most MAX_CLOUD_POINTS poles)."""
+    return max(1, min(n, MAX_CLOUD_POINTS // max(loop.n_states, 1)))
+
+
 def _pole_cloud(loop: ClosedLoop, batch: Mapping[str, np.ndarray]) -> np.ndarray:
     """The eigenvalues of as many samples as the cloud draws, block by block (finite ones)."""
-    n = len(next(iter(batch.values())))
-    take = max(1, min(n, MAX_CLOUD_POINTS // max(loop.n_states, 1)))
+    take = _cloud_samples(loop, len(next(iter(batch.values()))))
     out = []
     for start in range(0, take, _CLOUD_BLOCK):
         A = loop.assemble({k: v[start:min(take, start + _CLOUD_BLOCK)]
@@ -132,7 +136,7 @@ def _controller_section(index: int, name: str, loop: ClosedLoop, space: Paramete
         "name": name, "key": f"c{index}", "controller": repr(loop.controller),
         "sensor_noise": _noise_text(loop),
         "nominal": nominal_loop(loop, nominal, asked, density, show=_density_text),
-        "unphysical": None, "limit_states": []}
+        "unphysical": None, "cloud_samples": 0, "limit_states": []}
     if not cases:
         return section
     batch: Mapping[str, np.ndarray] | None = sample_batch(space, n_samples, seed)
@@ -144,6 +148,7 @@ def _controller_section(index: int, name: str, loop: ClosedLoop, space: Paramete
     if batch is not None and any(isinstance(c.problem.limit_state, Stability) for c in cases):
         poles = (_pole_cloud(loop, batch), np.linalg.eigvals(loop.assemble(
             {k: np.array([v]) for k, v in nominal.items()}).A[0]))
+        section["cloud_samples"] = _cloud_samples(loop, len(next(iter(batch.values()))))
     for k, case in enumerate(cases):
         section["limit_states"].append(limit_state_section(
             f"{section['key']}-{k}", case.limit_state, case.problem, case.rows, batch,
