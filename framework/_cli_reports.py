@@ -77,7 +77,7 @@ def compare_report(rows: Sequence[ComparisonRow], problems: dict[tuple[str, str]
                      == (c, ls))
         if mine:
             cases.append(ReportCase(c, ls, problem, mine))
-    loops = {c: sp.sdof_loop(c) for c in dict.fromkeys(c for c, _ in problems)}
+    loops = {c: p.limit_state.loop for (c, _), p in problems.items()}  # a controller's own
     return write_html_report(folder, title=f"compare {example}", command=command,
                              space=sp.sdof_space(), loops=loops, cases=cases,
                              n_samples=n_samples, seed=seed)

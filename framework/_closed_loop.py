@@ -93,19 +93,19 @@ def _sensor_noise(value: Any, sensors: Sequence[str], D: np.ndarray) -> np.ndarr
     """The sensor noise's spectral density as an (n_y, n_y) matrix (None for none), checked."""
     if value is None:
         return None
+    from ._response import spectral_density_values  # (it imports this module)
+
     ny = len(sensors)
-    arr = real_array("sensor_noise", value, "a spectral density: a number >= 0 for every "
-                     f"sensor, one per sensor ({ny}) or an ({ny}, {ny}) matrix")
+    hint = (f"give a spectral density: a number >= 0 for every sensor, one per sensor "
+            f"{tuple(sensors)} or a symmetric positive semi-definite ({ny}, {ny}) matrix")
+    arr = real_array("sensor_noise", value, hint)
     if arr.ndim == 0:
         arr = float(arr) * np.eye(ny)
-    elif arr.ndim == 1 and arr.shape == (ny,):
+    elif arr.shape == (ny,):
         arr = np.diag(arr)
-    if arr.shape != (ny, ny) or not np.all(np.isfinite(arr)) or not np.allclose(arr, arr.T):
-        raise ModelError(f"sensor_noise {value!r} must be a finite number >= 0, {ny} of them "
-                         f"(one per sensor {tuple(sensors)}) or a symmetric ({ny}, {ny}) matrix")
-    if np.linalg.eigvalsh(arr).min() < -1e-12 * max(1.0, np.abs(arr).max()):
-        raise ModelError(f"sensor_noise {value!r} is not positive semi-definite: a spectral "
-                         "density cannot be negative")
+    if arr.shape != (ny, ny):
+        raise ModelError(f"sensor_noise {value!r} has shape {arr.shape}; {hint}")
+    arr = spectral_density_values(arr, "sensor_noise", hint)
     if arr.any() and np.any(D):
         raise ModelError("sensor noise through a controller with a direct feedthrough (D != 0, "
                          "a static gain) puts white noise into the command, whose RMS is "

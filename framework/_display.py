@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["number"]
+__all__ = ["interval", "number"]
 
 
 def number(v: float | None, digits: int = 4) -> str:
@@ -25,3 +25,16 @@ def number(v: float | None, digits: int = 4) -> str:
     if v == 0:
         return "0"
     return f"{v:.{digits}g}" if 1e-3 <= abs(v) < 1e5 else f"{v:.{digits - 1}e}"
+
+
+def interval(low: float | None, high: float | None) -> str:
+    """A confidence interval as ``[low, high]`` (3 significant digits), ``-`` for none.
+
+    Parameters
+    ----------
+    low, high : float or None
+        Its bounds.
+    """
+    if low is None or high is None:
+        return "-"
+    return f"[{number(low, 3)}, {number(high, 3)}]"

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ._closed_loop import ClosedLoop
-from ._display import number
+from ._display import interval, number
 from ._parameters import ParameterSpace
 from ._problem import ReliabilityProblem
 from ._report_figures import distribution_svg, importance_svg, pole_cloud_svg
@@ -181,8 +181,7 @@ def _tail_points(rows: Sequence[ComparisonRow]) -> list[dict[str, Any]]:
 def _row_cells(r: ComparisonRow) -> dict[str, Any]:
     return {"backend": r.backend, "method": r.method or "-", "probability": number(r.probability),
             "beta": number(r.beta),
-            "interval": ("-" if r.ci_low is None or r.ci_high is None
-                         else f"[{number(r.ci_low, 3)}, {number(r.ci_high, 3)}]"),
+            "interval": interval(r.ci_low, r.ci_high),
             "evaluations": "-" if r.n_evaluations is None else str(r.n_evaluations),
             "wall": f"{r.wall_s:.2f}", "status": r.status, "agreement": r.agreement,
             "agreement_class": r.agreement.replace(" ", "-"),

@@ -41,8 +41,15 @@ _TITLES = {"3": "Table 3: nominal RMS responses (unit white noise)",
            "text": "Claims of the text (percent; probabilities of instability for 1 ms)"}
 
 
-def _footnotes(rows: Sequence[Record]) -> dict[str, str]:
-    """A letter for each distinct reason of the rows outside the stated tolerance."""
+def footnote_marks(rows: Sequence[Record]) -> dict[str, str]:
+    """A letter for each distinct reason of the rows outside the stated tolerance, in the order
+    the reasons first appear (``a`` .. ``z``, then ``aa``, ``bb``, ...).
+
+    Parameters
+    ----------
+    rows : sequence of Record
+        Records of :func:`robustrel.reproduction.reproduce`.
+    """
     letters: dict[str, str] = {}
     for r in rows:
         if r.extra.get("within_tolerance") is False:
@@ -53,9 +60,19 @@ def _footnotes(rows: Sequence[Record]) -> dict[str, str]:
     return letters
 
 
-def _diff(r: Record) -> str:
+def difference(r: Record) -> str:
+    """Ours against the paper's: in points for an importance factor, as a ratio ``x ...`` when
+    ours is more than eleven times the paper's, absolutely when the paper's is 0, else in percent.
+
+    Parameters
+    ----------
+    r : Record
+        A record of :func:`robustrel.reproduction.reproduce`.
+    """
     if r.quantity.startswith("importance_"):
         return f"{r.computed - r.paper:+.1f} pt"
+    if r.paper == 0:
+        return f"{r.computed - r.paper:+.4g}"
     if abs(r.relative_difference) > 10 and r.paper > 0:
         return f"x {r.computed / r.paper:.3g}"
     return f"{100 * r.relative_difference:+.2f} %"
@@ -81,7 +98,7 @@ def format_records(records: Sequence[Record]) -> str:
         lines.append(f"  {'controller':<10} {'quantity':<16} {'paper':>11} {'ours':>11} "
                      f"{'diff':>9}  {'evaluations':>11}")
         rows = [r for r in records if r.table == table]
-        notes = _footnotes(rows)
+        notes = footnote_marks(rows)
         for r in rows:
             dp = r.extra.get("design_point")
             name = r.controller if dp is None else f"{r.controller} #{dp}"
@@ -89,7 +106,7 @@ def format_records(records: Sequence[Record]) -> str:
             mark = (f"  [{notes[r.extra.get('gap_reason') or 'no reason given']}]"
                     if r.extra.get("within_tolerance") is False else "")
             lines.append(f"  {name:<10} {r.quantity:<16} {_fmt(r.paper):>11} "
-                         f"{_fmt(r.computed):>11} {_diff(r):>9}  {ev:>11}{mark}")
+                         f"{_fmt(r.computed):>11} {difference(r):>9}  {ev:>11}{mark}")
         if table in ("9", "10"):
             betas = [r for r in records if r.table == table and r.quantity == "beta"]
             lines.append("  Series system over every design point found: " + "; ".join(

@@ -26,26 +26,30 @@ _SPECTRAL_DENSITY = ("give a real number >= 0 (two-sided, 1 in the paper) or a s
                      "positive semi-definite matrix of real numbers")
 
 
-def spectral_density_values(S: Any) -> np.ndarray:
+def spectral_density_values(S: Any, name: str = "spectral_density",
+                            hint: str = _SPECTRAL_DENSITY) -> np.ndarray:
     """S as a real array (0-d or (l, l)), finite and positive semi-definite; a
-    :class:`ModelError` naming ``spectral_density`` and its value otherwise (text, complex,
-    NaN, a negative or asymmetric matrix).
+    :class:`ModelError` naming ``name`` and its value otherwise (text, complex, NaN, a negative
+    or asymmetric matrix).
 
     Parameters
     ----------
     S : float or (l, l) array_like
-        The two-sided spectral density of the excitation.
+        A two-sided spectral density (of the excitation by default).
+    name : str
+        The argument, as the messages name it.
+    hint : str
+        What to give instead, ending every message.
     """
-    arr = real_array("spectral_density", S, f"numbers; {_SPECTRAL_DENSITY}")
+    arr = real_array(name, S, f"numbers; {hint}")
     if arr.ndim > 2 or (arr.ndim == 2 and arr.shape[0] != arr.shape[1]) or arr.ndim == 1:
-        raise ModelError(f"spectral_density has shape {arr.shape}; {_SPECTRAL_DENSITY}")
+        raise ModelError(f"{name} has shape {arr.shape}; {hint}")
     if not np.all(np.isfinite(arr)):
-        raise ModelError(f"spectral_density {S!r} is not finite; {_SPECTRAL_DENSITY}")
+        raise ModelError(f"{name} {S!r} is not finite; {hint}")
     if arr.ndim == 2 and not np.allclose(arr, arr.T):
-        raise ModelError(f"spectral_density {S!r} is not symmetric; {_SPECTRAL_DENSITY}")
+        raise ModelError(f"{name} {S!r} is not symmetric; {hint}")
     if np.linalg.eigvalsh(0.5 * (np.atleast_2d(arr) + np.atleast_2d(arr).T)).min() < 0:
-        raise ModelError(f"spectral_density {S!r} is not positive semi-definite; "
-                         f"{_SPECTRAL_DENSITY}")
+        raise ModelError(f"{name} {S!r} is not positive semi-definite; {hint}")
     return arr
 
 

@@ -31,6 +31,7 @@ from ._parameters import ParameterSpace
 from ._problem import ReliabilityProblem
 from ._report_content import limit_state_section, nominal_loop, parameter_rows, sample_batch
 from ._report_figures import MAX_CLOUD_POINTS
+from ._reproduction_text import difference, footnote_marks
 from ._rms_limit_states import RMSResponse
 from ._stability import Stability
 from .compare import AGREEMENT_CLASSES, ComparisonRow
@@ -156,33 +157,12 @@ def _controller_section(index: int, name: str, loop: ClosedLoop, space: Paramete
     return section
 
 
-def _difference(r: Any) -> str:
-    if r.quantity.startswith("importance_"):
-        return f"{r.computed - r.paper:+.1f} pt"
-    if r.paper == 0:
-        return f"{r.computed - r.paper:+.4g}"
-    if r.paper > 0 and abs(r.relative_difference) > 10:
-        return f"x {r.computed / r.paper:.3g}"
-    return f"{100 * r.relative_difference:+.2f} %"
-
-
-def _letter(k: int) -> str:
-    """a, b, ..., z, aa, ab, ...: the mark of the k-th reason (from 0)."""
-    return _letter(k // 26 - 1) + chr(ord("a") + k % 26) if k >= 26 else chr(ord("a") + k)
-
-
-def _gap_reasons(records: Sequence[Any]) -> dict[str, str]:
-    """Each distinct reason for a gap -> its mark, in the order the reasons first appear."""
-    reasons = dict.fromkeys(r.extra["gap_reason"] for r in records if r.extra.get("gap_reason"))
-    return {text: _letter(k) for k, text in enumerate(reasons)}
-
-
 def _reproduction_rows(records: Sequence[Any]) -> list[dict[str, Any]]:
-    marks = _gap_reasons(records)
+    marks = footnote_marks(records)
     out = []
     for r in records:
         extra = r.extra
-        diff = _difference(r)
+        diff = difference(r)
         within = extra.get("within_tolerance")
         out.append({"table": r.table, "controller": r.controller,
                     "design_point": str(extra.get("design_point", "")),
@@ -235,7 +215,8 @@ def build_context(*, title: str, command: str, space: ParameterSpace,
             "delay": repr(first.delay) if first.delay is not None else "none",
             "parameters": parameter_rows(space), "correlation": _correlation(space),
             "controllers": controllers, "reproduction": _reproduction_rows(reproduction),
-            "gap_reasons": [{"mark": m, "text": t} for t, m in _gap_reasons(reproduction).items()],
+            "gap_reasons": [{"mark": m, "text": t}
+                            for t, m in footnote_marks(reproduction).items()],
             "figures": [(t, Markup(s)) for t, s in figures],
             "n_samples": n_samples, "seed": seed, "classes": AGREEMENT_CLASSES,
             "counts": {k: sum(r.agreement == k for r in rows) for k in AGREEMENT_CLASSES},

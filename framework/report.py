@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from ._atomic import atomic_save, atomic_write_text
+from ._display import interval
 from ._display import number as _num
 from .compare import ComparisonRow, sampling_notes
 
@@ -22,9 +23,7 @@ def _case_key(row: ComparisonRow) -> str:
 
 
 def _ci(row: ComparisonRow) -> str:
-    if row.ci_low is None or row.ci_high is None:
-        return "-"
-    return f"[{_num(row.ci_low, 3)}, {_num(row.ci_high, 3)}]"
+    return interval(row.ci_low, row.ci_high)
 
 
 #: Narrowest message column of :func:`format_rows`, however narrow the terminal.
