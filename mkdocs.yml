@@ -42,6 +42,7 @@ validation:
 exclude_docs: |
   requirements.txt
   hooks.py
+  api_reference.py
 
 nav:
   - Home: index.md
@@ -60,7 +61,31 @@ nav:
       - Several design points: explanation/design-points.md
       - When FORM is not enough: explanation/form-sorm.md
       - Status, checks and agreement: explanation/agreement.md
-      - Architecture and design log: architecture.md
+      - Architecture: architecture.md
+      - Design decisions:
+          - decisions/index.md
+          - decisions/0001-limit-states-are-values.md
+          - decisions/0002-one-namespace-for-plugins.md
+          - decisions/0003-mode-clusters-and-eigenvalue-continuation.md
+          - decisions/0004-form-over-series-components.md
+          - decisions/0005-which-components-are-pursued.md
+          - decisions/0006-sorm-exact-paraboloid.md
+          - decisions/0007-rms-limit-states-in-logarithms.md
+          - decisions/0008-exact-sensitivities.md
+          - decisions/0009-batched-kernels.md
+          - decisions/0010-library-calls-over-hand-made-speed.md
+          - decisions/0011-series-system-integral.md
+          - decisions/0012-one-general-structure-model.md
+          - decisions/0013-samples-outside-the-physical-domain.md
+          - decisions/0014-every-answer-is-checked.md
+          - decisions/0015-far-tails-in-logarithms.md
+          - decisions/0016-options-validated-at-construction.md
+          - decisions/0017-plugin-loading.md
+          - decisions/0018-comparisons-in-worker-processes.md
+          - decisions/0019-capabilities-and-comparisons.md
+          - decisions/0020-html-report-data-template-inline-svg.md
+          - decisions/0021-several-design-points-of-one-function.md
+          - decisions/0022-folders-and-layers-held-by-import-linter.md
   - Reference:
       - API: reference/api.md
       - Problem-file schema: problem-files.md

@@ -57,7 +57,9 @@ def shadow(tree: Path, folder: Path) -> Path:
 
 def cli_module(tree: Path) -> str:
     """The module of the command line in ``tree``."""
-    return "robustrel._cli" if (tree / "framework" / "_cli.py").exists() else "robustrel.cli"
+    if (tree / "framework" / "_cli.py").exists():
+        return "robustrel._cli"
+    return "robustrel.cli.commands" if (tree / "framework" / "cli").is_dir() else "robustrel.cli"
 
 
 def run(tree: Path, path: Path | None, args: list[str], *, script: Path | None = None,

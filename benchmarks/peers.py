@@ -1,7 +1,7 @@
 """robustrel against OpenTURNS on the nine SDOF cases of Spencer et al. (1994), Tables 4-6.
 
 Every analysis goes through a :class:`robustrel.ReliabilityProblem` built afresh for the run
-(``robustrel.examples.spencer1994.sdof_problem``), so both tools are charged by the same
+(``robustrel.paper.spencer1994.sdof_problem``), so both tools are charged by the same
 counter for every limit-state point they ask for, and no run inherits another's warm start.
 ``robustrel.analyze(problem, name, seed=0)`` is timed around the call; each analysis is run
 ``--repeat`` times (7), each time on a fresh problem, and the shortest wall time is kept (as
@@ -43,7 +43,7 @@ from scipy import stats
 
 import robustrel
 from robustrel.errors import AnalysisError
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 
 #: (tool, back-end) pairs; the method is the part after the tool prefix.
 ROBUSTREL_METHODS = ("form", "sorm", "is")

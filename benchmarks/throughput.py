@@ -45,7 +45,7 @@ from scipy.optimize import brentq
 
 import robustrel as rr
 from robustrel.errors import AnalysisError
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 
 #: Benchmark kernel -> SDOF limit state.
 KERNELS = {"stability": "stability", "rms_response": "rms_displacement",

@@ -14,8 +14,18 @@ import sys
 
 from mkdocs.plugins import event_priority
 
+sys.path.insert(0, os.path.dirname(__file__))
+import api_reference
+
 
 @event_priority(100)  # before mkdocstrings reads sys.path
 def on_config(config):
     sys.path[:] = [p for p in sys.path if not os.path.isfile(os.path.join(p or ".", "robustrel"))]
     return config
+
+
+def on_page_markdown(markdown, page, config, files):
+    """Put the section generated from ``robustrel.__all__`` in place of its marker."""
+    if api_reference.MARKER in markdown:
+        return markdown.replace(api_reference.MARKER, api_reference.markdown())
+    return markdown

@@ -23,7 +23,7 @@ from collections.abc import Mapping
 import numpy as np
 
 import robustrel as rr
-from robustrel import design
+from robustrel.control import design
 
 N = 3
 HEIGHT, SPAN = 3.5, 6.0
@@ -105,10 +105,12 @@ def structure() -> rr.LinearStructure:
 
 def space() -> rr.ParameterSpace:
     """Masses 5 %, bending stiffnesses 10 %, the delay 14 ms +- 10 %."""
-    params = {name: rr.normal(MASS, 0.05 * MASS, name=name) for name in MASSES}
-    params.update({name: rr.normal(COLUMN_EI, 0.1 * COLUMN_EI, name=name) for name in COLUMNS})
-    params.update({name: rr.normal(BEAM_EI, 0.1 * BEAM_EI, name=name) for name in BEAMS})
-    params["tau"] = rr.normal(0.014, 0.0014, name="tau")
+    params = {name: rr.normal(MASS, 0.05 * MASS, name=name, unit="t") for name in MASSES}
+    params.update({name: rr.normal(COLUMN_EI, 0.1 * COLUMN_EI, name=name, unit="kN m^2")
+                   for name in COLUMNS})
+    params.update({name: rr.normal(BEAM_EI, 0.1 * BEAM_EI, name=name, unit="kN m^2")
+                   for name in BEAMS})
+    params["tau"] = rr.normal(0.014, 0.0014, name="tau", unit="s")
     return rr.ParameterSpace(params)
 
 

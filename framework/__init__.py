@@ -5,44 +5,20 @@ controlled LTI structure with random parameters (Spencer et al., Structural Safe
 interchangeable, pluggy-registered back-ends.
 
 What a user poses a problem with and reads the answer from is here; what a back-end needs
-besides is in :mod:`robustrel.plugin`.  Every other module whose name starts with ``_`` is
-private.
+besides is in :mod:`robustrel.plugin`.  The other public modules are :mod:`robustrel.control.design`
+(controller design), :mod:`robustrel.testing` (the back-end conformance suite),
+:mod:`robustrel.compare` (cross-method comparison), :mod:`robustrel.reports.comparison` and
+:mod:`robustrel.reports.html` (reports), :mod:`robustrel.paper.reproduction` and
+:mod:`robustrel.paper.spencer1994` (the paper), and :mod:`robustrel.cli`; every other module is
+the implementation and may change.
 """
 
 from __future__ import annotations
 
-from ._api import analyze, backends
-from ._closed_loop import ClosedLoop
-from ._controllers import Controller, LTIController, StaticGain
-from ._delay import Delay
-from ._devices import ActiveBrace, ActiveMassDriver, ActiveTendon, Device
-from ._distributions import (
-    deterministic,
-    lognormal,
-    marginal,
-    normal,
-    truncated_normal,
-    uniform,
-)
-from ._domains import Domain, nonnegative, positive
-from ._limit_states import (
-    EvaluationCounter,
-    FunctionLimitState,
-    LimitState,
-    LimitStateEvaluator,
-)
-from ._linear_structures import Affine, LinearStructure, ModalDamping, RayleighDamping
-from ._parameters import Parameter, ParameterSpace
-from ._problem import ReliabilityProblem
-from ._problem_file import load_problem_file
-from ._response import rms
-from ._results import DesignPoint, ReliabilityResult
-from ._rms_limit_states import RMSControl, RMSResponse
-from ._shear_building import ShearBuilding
-from ._stability import Stability
-from ._state_space import StateSpaceStructure
-from ._structures import Structure
-from .errors import (
+from robustrel.control.closed_loop import ClosedLoop, ClosedLoopMatrices
+from robustrel.control.controllers import Controller, LTIController, StaticGain
+from robustrel.control.delay import Delay
+from robustrel.errors import (
     AnalysisError,
     BackendNotFoundError,
     CapabilityError,
@@ -50,55 +26,62 @@ from .errors import (
     ResultError,
     RobustrelError,
 )
+from robustrel.limit_states.limit_state import (
+    EvaluationCounter,
+    FunctionLimitState,
+    LimitState,
+    LimitStateEvaluator,
+)
+from robustrel.limit_states.rms import RMSControl, RMSResponse
+from robustrel.limit_states.stability import Stability
+from robustrel.limit_states.stationary_response import rms
+from robustrel.problem_files.problem_file import load_problem_file
+from robustrel.reliability.analyze import analyze, backends
+from robustrel.reliability.design_point import DesignPoint
+from robustrel.reliability.problem import ReliabilityProblem
+from robustrel.reliability.results import ReliabilityResult
+from robustrel.structures.affine import Affine
+from robustrel.structures.damping import ModalDamping, RayleighDamping
+from robustrel.structures.devices import ActiveBrace, ActiveMassDriver, ActiveTendon, Device
+from robustrel.structures.linear_structure import LinearStructure
+from robustrel.structures.shear_building import ShearBuilding
+from robustrel.structures.state_space import StateSpaceStructure
+from robustrel.structures.structure import Structure
+from robustrel.uncertainty.distributions import (
+    deterministic,
+    lognormal,
+    marginal,
+    normal,
+    truncated_normal,
+    uniform,
+)
+from robustrel.uncertainty.domains import Domain, nonnegative, positive
+from robustrel.uncertainty.parameter_space import Parameter, ParameterSpace
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "ActiveBrace",
-    "ActiveMassDriver",
-    "ActiveTendon",
-    "Affine",
-    "AnalysisError",
-    "BackendNotFoundError",
-    "CapabilityError",
-    "ClosedLoop",
-    "Controller",
-    "Delay",
-    "DesignPoint",
-    "Device",
-    "Domain",
-    "EvaluationCounter",
-    "FunctionLimitState",
-    "LTIController",
-    "LimitState",
-    "LimitStateEvaluator",
-    "LinearStructure",
-    "ModalDamping",
-    "ModelError",
-    "Parameter",
-    "ParameterSpace",
-    "RMSControl",
-    "RMSResponse",
-    "RayleighDamping",
-    "ReliabilityProblem",
-    "ReliabilityResult",
-    "ResultError",
-    "RobustrelError",
-    "ShearBuilding",
-    "Stability",
-    "StateSpaceStructure",
-    "StaticGain",
-    "Structure",
-    "analyze",
-    "backends",
-    "deterministic",
-    "load_problem_file",
-    "lognormal",
-    "marginal",
-    "nonnegative",
-    "normal",
-    "positive",
+#: The public names, in the groups of the API reference (docs/reference/api.md is generated
+#: from this list: a comment starts a group).
+__all__ = [  # noqa: RUF022 (grouped, not sorted)
+    # Analysing a problem
+    "analyze", "backends", "ReliabilityProblem", "load_problem_file",
+    # Random parameters
+    "ParameterSpace", "Parameter", "normal", "lognormal", "uniform", "truncated_normal",
+    "deterministic", "marginal", "Domain", "positive", "nonnegative",
+    # Structures
+    "Structure", "ShearBuilding", "LinearStructure", "StateSpaceStructure", "Affine",
+    "RayleighDamping", "ModalDamping",
+    # Control devices
+    "Device", "ActiveTendon", "ActiveMassDriver", "ActiveBrace",
+    # Controllers and the closed loop
+    "Controller", "StaticGain", "LTIController", "Delay", "ClosedLoop", "ClosedLoopMatrices",
     "rms",
-    "truncated_normal",
-    "uniform",
+    # Limit states
+    "LimitState", "Stability", "RMSResponse", "RMSControl", "FunctionLimitState",
+    "LimitStateEvaluator", "EvaluationCounter",
+    # Results
+    "ReliabilityResult", "DesignPoint",
+    # Errors
+    "RobustrelError", "ModelError", "AnalysisError", "CapabilityError", "BackendNotFoundError",
+    "ResultError",
 ]

@@ -1,5 +1,5 @@
 """``python -m robustrel``: the ``robustrel`` command line."""
 
-from .cli import main
+from robustrel.cli.commands import main
 
 raise SystemExit(main())

@@ -15,13 +15,13 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from . import _standard_normal as standard_normal
-from ._backend import Backend
-from ._isolation import run_isolated
-from ._problem import ReliabilityProblem
-from ._results import ReliabilityResult
-from .errors import AnalysisError, RobustrelError
-from .registry import get_registry
+from robustrel.errors import AnalysisError, RobustrelError
+from robustrel.reliability.backend import Backend
+from robustrel.reliability.isolation import run_isolated
+from robustrel.reliability.problem import ReliabilityProblem
+from robustrel.reliability.registry import get_registry
+from robustrel.reliability.results import ReliabilityResult
+from robustrel.uncertainty import standard_normal as standard_normal
 
 __all__ = ["AGREEMENT_CLASSES", "ComparisonInterrupted", "ComparisonRow", "agreement",
            "agreement_class", "compare", "judge", "to_dataframe"]
@@ -96,7 +96,7 @@ class ComparisonRow:
         def num(v: float | None) -> float | str | None:
             if v is None or math.isfinite(v):
                 return v
-            if math.isnan(v):  # as robustrel._results writes it
+            if math.isnan(v):  # as robustrel.reliability.results writes it
                 return "nan"
             return "inf" if v > 0 else "-inf"
 

@@ -1,27 +1,41 @@
 """The hook specification of robustrel's plugin seam (pluggy project name ``"robustrel"``).
 
 A plugin is any importable module or object registered through the ``robustrel`` entry-point
-group (or with :func:`robustrel.registry.get_registry` at run time) that implements some of these
-hooks with ``@robustrel.hookimpl``.
+group (or with :func:`robustrel.plugin.register_plugin` at run time) that implements some of
+these hooks with ``@robustrel.hookimpl``.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import pluggy
 
-if TYPE_CHECKING:
-    from .registry import BackendRegistry
-
-__all__ = ["hookimpl", "hookspec"]
+__all__ = ["BackendAdder", "hookimpl", "hookspec"]
 
 hookspec = pluggy.HookspecMarker("robustrel")
 hookimpl = pluggy.HookimplMarker("robustrel")
 
 
+class BackendAdder(Protocol):
+    """What a plugin's hook does with the registry it is given: add back-end classes.
+
+    The registry passed in is a :class:`~robustrel.plugin.BackendRegistry`; this is the part of
+    it a hook uses, stated here so that the hook specification depends on nothing else.
+    """
+
+    def add(self, cls: type) -> None:
+        """Register a back-end class under its ``name``; a name already taken is an error.
+
+        Parameters
+        ----------
+        cls : type
+            A :class:`~robustrel.plugin.Backend` subclass.
+        """
+
+
 @hookspec
-def robustrel_register_backends(registry: BackendRegistry) -> None:
+def robustrel_register_backends(registry: BackendAdder) -> None:
     """Add back-end classes to the registry.
 
     Fires once, when the registry is first built (plugin loading is lazy: importing robustrel
@@ -31,6 +45,6 @@ def robustrel_register_backends(registry: BackendRegistry) -> None:
 
     Parameters
     ----------
-    registry : BackendRegistry
-        The registry to add to.
+    registry : BackendAdder
+        The registry to add to (a :class:`~robustrel.plugin.BackendRegistry`).
     """

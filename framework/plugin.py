@@ -16,6 +16,9 @@ source.  What is here:
   series-system integral (:func:`series_system`, :func:`series_probability`) and
   :mod:`standard_normal` (``cdf``, ``sf``, ``pdf``, ``logpdf``, ``logsf``, ``ppf`` of the
   standard normal distribution, straight from :mod:`scipy.special`);
+- the option ranges :data:`COUNT`, :data:`POSITIVE` and :data:`PROBABILITY` for
+  ``option_bounds``, and :class:`TimeBudget`, the clock of a sampling analysis with a time
+  budget (``max_time_s``: batches sized to the time left, the time-out, its diagnostics);
 - :func:`progress`: a progress bar for a long loop (``with progress(total, "mcs") as bar:`` and
   ``bar.update(n)``), drawn on standard error only when that is a terminal.
 
@@ -24,23 +27,30 @@ source.  What is here:
 
 from __future__ import annotations
 
-from . import _standard_normal as standard_normal
-from ._backend import Backend, Capabilities
-from ._estimators import (
+from robustrel.errors import AnalysisError, CapabilityError, ModelError, RobustrelError
+from robustrel.hookspecs import hookimpl
+from robustrel.reliability.backend import Backend, Capabilities
+from robustrel.reliability.backend_registry import BackendRegistry
+from robustrel.reliability.design_point import DesignPoint
+from robustrel.reliability.estimators import (
     beta_from_probability,
     check_sampling_budget,
     clopper_pearson,
     empirical_cdf,
 )
-from ._problem import ReliabilityProblem
-from ._progress import progress
-from ._results import STATUSES, DesignPoint, ReliabilityResult
-from ._system import SeriesSystem, series_probability, series_system
-from .errors import AnalysisError, CapabilityError, ModelError, RobustrelError
-from .hookspecs import hookimpl
-from .registry import BackendRegistry, get_registry, register_plugin
+from robustrel.reliability.options import COUNT, POSITIVE, PROBABILITY
+from robustrel.reliability.problem import ReliabilityProblem
+from robustrel.reliability.progress import progress
+from robustrel.reliability.registry import get_registry, register_plugin
+from robustrel.reliability.results import STATUSES, ReliabilityResult
+from robustrel.reliability.series_system import SeriesSystem, series_probability, series_system
+from robustrel.reliability.time_budget import TimeBudget, check_time_budget
+from robustrel.uncertainty import standard_normal as standard_normal
 
 __all__ = [
+    "COUNT",
+    "POSITIVE",
+    "PROBABILITY",
     "STATUSES",
     "AnalysisError",
     "Backend",
@@ -53,8 +63,10 @@ __all__ = [
     "ReliabilityResult",
     "RobustrelError",
     "SeriesSystem",
+    "TimeBudget",
     "beta_from_probability",
     "check_sampling_budget",
+    "check_time_budget",
     "clopper_pearson",
     "empirical_cdf",
     "get_registry",

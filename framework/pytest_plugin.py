@@ -14,7 +14,7 @@ from typing import Any
 def pytest_generate_tests(metafunc: Any) -> None:
     """Parametrise ``robustrel_backend`` over the registered back-end names."""
     if "robustrel_backend" in metafunc.fixturenames:
-        from .registry import get_registry
+        from robustrel.reliability.registry import get_registry
 
         names = get_registry().names()
         metafunc.parametrize("robustrel_backend", names, indirect=True, ids=names)
@@ -30,6 +30,6 @@ import pytest  # noqa: E402
 @pytest.fixture
 def robustrel_backend(request: Any) -> Any:
     """A fresh instance of one registered back-end (parametrised over all of them)."""
-    from .registry import get_registry
+    from robustrel.reliability.registry import get_registry
 
     return get_registry().create(request.param)

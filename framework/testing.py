@@ -24,14 +24,14 @@ from typing import Any
 import numpy as np
 from scipy import integrate, stats
 
-from ._backend import Backend
-from ._distributions import lognormal, normal
-from ._limit_states import FunctionLimitState
-from ._parameters import ParameterSpace
-from ._problem import ReliabilityProblem
-from ._results import ReliabilityResult
-from .errors import CapabilityError, RobustrelError
-from .registry import get_registry
+from robustrel.errors import CapabilityError, RobustrelError
+from robustrel.limit_states.limit_state import FunctionLimitState
+from robustrel.reliability.backend import Backend
+from robustrel.reliability.problem import ReliabilityProblem
+from robustrel.reliability.registry import get_registry
+from robustrel.reliability.results import ReliabilityResult
+from robustrel.uncertainty.distributions import lognormal, normal
+from robustrel.uncertainty.parameter_space import ParameterSpace
 
 __all__ = [
     "CHECKS",

@@ -20,18 +20,21 @@ about 37.5) with ``log_probability``; its weighted mean, which can exceed 1, is 
 from __future__ import annotations
 
 import math
-import time
 from typing import Any, ClassVar
 
 import numpy as np
 from scipy import special, stats
 
 from robustrel.plugin import (
+    COUNT,
+    POSITIVE,
+    PROBABILITY,
     Backend,
     Capabilities,
     ModelError,
     ReliabilityProblem,
     ReliabilityResult,
+    TimeBudget,
     beta_from_probability,
     clopper_pearson,
     empirical_cdf,
@@ -40,130 +43,15 @@ from robustrel.plugin import (
     progress,
 )
 
-__all__ = ["COUNT", "POSITIVE", "PROBABILITY", "ImportanceSampling", "MonteCarlo", "TimeBudget",
-           "beta_from_log", "check_time_budget", "clipped_estimate", "log_importance_estimate",
-           "log_importance_weights"]
+__all__ = ["ImportanceSampling", "MonteCarlo", "beta_from_log", "clipped_estimate",
+           "log_importance_estimate", "log_importance_weights"]
 
-#: Closed range of a count option (samples, batch sizes, iterations).
-COUNT = (1, math.inf)
-#: Closed range of an option that must be > 0 (tolerances, targets, time budgets).
-POSITIVE = (1e-300, math.inf)
-#: Closed range of a probability or confidence level, which must lie in (0, 1).
-PROBABILITY = (1e-12, 1.0 - 1e-12)
-
-#: Points of the first batch of a run with a time budget (its cost per point is not yet known).
-FIRST_TIMED_BATCH = 1
-#: Largest growth of a timed batch over the previous one (the cost per point may grow).
-BATCH_GROWTH = 10
-#: Share of the time left that one timed batch is sized to take.
-BATCH_TIME_SHARE = 0.25
-
-
-def check_time_budget(max_time_s: float | None) -> None:
-    """Raise a :class:`ModelError` naming ``max_time_s`` unless it is ``None`` or a number > 0.
-
-    Parameters
-    ----------
-    max_time_s : float or None
-        Wall-clock budget of an analysis, seconds.
-    """
-    if max_time_s is None:
-        return
-    if (isinstance(max_time_s, bool) or not isinstance(max_time_s, int | float)
-            or not max_time_s > 0):
-        raise ModelError(f"max_time_s must be a number of seconds > 0 or None, got "
-                         f"{max_time_s!r}")
-
-
-class TimeBudget:
-    """The wall clock of a sampling run: sizes its batches and says when the time is out.
-
-    The clock starts at construction, so work done before the sampling (a design-point search)
-    is charged to the budget.
-
-    Parameters
-    ----------
-    max_time_s : float or None
-        Budget in seconds; ``None`` for no time budget (batches are then ``batch_size``).
-    batch_size : int
-        Largest batch.
-    """
-
-    def __init__(self, max_time_s: float | None, batch_size: int) -> None:
-        check_time_budget(max_time_s)
-        self.max_time_s = None if max_time_s is None else float(max_time_s)
-        self.batch_size = int(batch_size)
-        self.start = time.perf_counter()
-        self.points = 0
-        self.seconds = 0.0
-        self.last = 0
-        self.ran_out = False
-
-    @property
-    def elapsed(self) -> float:
-        """Seconds since the clock started."""
-        return time.perf_counter() - self.start
-
-    @property
-    def remaining(self) -> float:
-        """Seconds left (``inf`` without a budget; negative once overrun)."""
-        return math.inf if self.max_time_s is None else self.max_time_s - self.elapsed
-
-    def per_point(self) -> float | None:
-        """Measured seconds per sampled point, ``None`` before the first batch."""
-        return self.seconds / self.points if self.points else None
-
-    def next_batch(self, samples_left: int) -> int:
-        """Size of the next batch.
-
-        Parameters
-        ----------
-        samples_left : int
-            What is left of the sample budget.
-        """
-        cap = max(1, min(self.batch_size, int(samples_left)))
-        cost = self.per_point()
-        if self.max_time_s is None:
-            return cap
-        if cost is None:
-            return min(cap, FIRST_TIMED_BATCH)
-        fit = BATCH_TIME_SHARE * max(self.remaining, 0.0) / max(cost, 1e-12)
-        return int(max(1, min(cap, fit, BATCH_GROWTH * self.last)))
-
-    def record(self, points: int, seconds: float) -> None:
-        """Charge one batch.
-
-        Parameters
-        ----------
-        points : int
-            Points in the batch.
-        seconds : float
-            Its wall time.
-        """
-        self.points += int(points)
-        self.seconds += float(seconds)
-        self.last = int(points)
-
-    def out(self) -> bool:
-        """Whether the time is out (remembered in ``ran_out``); always False without a budget."""
-        if self.max_time_s is not None and self.remaining <= 0:
-            self.ran_out = True
-        return self.ran_out
-
-    def message(self, n: int) -> str:
-        """The head of the message of a run the clock stopped.
-
-        Parameters
-        ----------
-        n : int
-            Samples drawn.
-        """
-        return f"time budget of {self.max_time_s:g} s ran out after {n} samples"
-
-    def diagnostics(self) -> dict[str, Any]:
-        """What the clock saw, for a result's diagnostics."""
-        return {"max_time_s": self.max_time_s, "time_budget_exhausted": self.ran_out,
-                "sampling_s": self.seconds, "seconds_per_point": self.per_point()}
+#: Largest exponent of ``n s2 / s1^2`` taken (below ``exp``'s overflow at 709; the ratio is
+#: at most ``n`` in exact arithmetic).
+MAX_LOG_RATIO = 700.0
+#: Below this probability (near the smallest normal float) the index is computed from
+#: ``log p``.
+TINY_PROBABILITY = 1e-300
 
 
 class MonteCarlo(Backend):
@@ -211,9 +99,8 @@ class MonteCarlo(Backend):
         with progress(self.max_samples, "mcs", unit="sample") as bar:
             while n < self.max_samples:  # at least one batch, also when the time is out
                 m = clock.next_batch(self.max_samples - n)
-                t0 = time.perf_counter()
-                g = problem.system_g_u(rng.standard_normal((m, problem.n_random)))
-                clock.record(m, time.perf_counter() - t0)
+                with clock.batch(m):
+                    g = problem.system_g_u(rng.standard_normal((m, problem.n_random)))
                 values.append(g)
                 n += m
                 bar.update(m)
@@ -336,6 +223,7 @@ class ImportanceSampling(Backend):
         finder.require("design_point")
         finder.sample_check = 0  # this analysis' answer is checked as a whole
         form = finder.analyze(problem)
+        search_s = clock.elapsed  # on the budget's clock, as the budget charges it
         problem.counter.add(form.n_evaluations)  # the search is part of this analysis' cost
         centres, logw = self._mixture(problem, form)
         q = problem.n_random
@@ -346,11 +234,10 @@ class ImportanceSampling(Backend):
         with progress(self.max_samples, "is", unit="sample") as bar:
             while n < self.max_samples:  # at least one batch, also when the time is out
                 m = clock.next_batch(self.max_samples - n)
-                t0 = time.perf_counter()
-                which = rng.choice(len(centres), size=m, p=np.exp(logw))
-                u = centres[which] + rng.standard_normal((m, q))
-                g = problem.system_g_u(u)
-                clock.record(m, time.perf_counter() - t0)
+                with clock.batch(m):
+                    which = rng.choice(len(centres), size=m, p=np.exp(logw))
+                    u = centres[which] + rng.standard_normal((m, q))
+                    g = problem.system_g_u(u)
                 lw = log_importance_weights(u[g <= 0], centres, logw)  # the failures' weights
                 if lw.size:
                     log_s1 = float(np.logaddexp(log_s1, special.logsumexp(lw)))
@@ -365,7 +252,7 @@ class ImportanceSampling(Backend):
         if cov > self.target_cov or n < least:
             status = "not_converged"
             messages.append(
-                f"{clock.message(n)} (the design-point search took {form.elapsed_s:.3g} s of "
+                f"{clock.message(n)} (the design-point search took {search_s:.3g} s of "
                 f"it): coefficient of variation {cov:.3g} (target {self.target_cov:g}, on at "
                 f"least {least} samples)" if clock.ran_out else
                 f"out of budget: coefficient of variation {cov:.3g} > target "
@@ -377,7 +264,7 @@ class ImportanceSampling(Backend):
             messages=tuple(messages),
             diagnostics={"n_samples": n, "cov": float(cov), "n_centres": len(centres),
                          "log_ci": log_ci, "design_point_evaluations": form.n_evaluations,
-                         "design_point_s": form.elapsed_s,
+                         "design_point_s": search_s,
                          "form_probability": form.failure_probability,
                          "form_log_probability": form.log_probability, **clock.diagnostics()})
 
@@ -418,7 +305,7 @@ def log_importance_estimate(log_s1: float, log_s2: float, n: int) -> tuple[float
     """
     if log_s1 == -math.inf:
         return -math.inf, math.inf
-    ratio = math.exp(min(log_s2 + math.log(n) - 2.0 * log_s1, 700.0))
+    ratio = math.exp(min(log_s2 + math.log(n) - 2.0 * log_s1, MAX_LOG_RATIO))
     return log_s1 - math.log(n), math.sqrt(max(ratio - 1.0, 0.0) / n)
 
 
@@ -464,7 +351,7 @@ def beta_from_log(p: float, log_p: float) -> float:
     log_p : float
         Its logarithm.
     """
-    if p >= 1e-300 or not math.isfinite(log_p):
+    if p >= TINY_PROBABILITY or not math.isfinite(log_p):
         return beta_from_probability(p)
     return float(-special.ndtri_exp(log_p))
 

@@ -1,5 +1,5 @@
-"""The ShearBuilding class as it was before it became a LinearStructure (robustrel 0.1.0 of
-issue 14), kept verbatim so that tests can hold the rebuilt class to its matrices and betas."""
+"""The ShearBuilding class as it was before it became a LinearStructure (robustrel 0.1.0),
+kept verbatim so that tests can hold the rebuilt class to its matrices and betas."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from robustrel import Structure
-from robustrel._blocks import stack_columns
-from robustrel._domains import Domain, nonnegative, positive
-from robustrel._structures import PlantBatch
+from robustrel.arrays.blocks import stack_columns
 from robustrel.errors import ModelError
+from robustrel.structures.structure import PlantBatch
+from robustrel.uncertainty.domains import Domain, nonnegative, positive
 
 Batch = Mapping[str, np.ndarray]
 

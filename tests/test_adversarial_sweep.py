@@ -29,7 +29,7 @@ from robustrel import (
     normal,
     positive,
 )
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 from robustrel.plugin import get_registry
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")

@@ -20,14 +20,13 @@ from robustrel import (
     normal,
 )
 from robustrel.errors import AnalysisError, ModelError
-from robustrel.examples.spencer1994 import sdof_problem
+from robustrel.paper.spencer1994 import sdof_problem
 
 chaospy = pytest.importorskip("chaospy")
 
 from robustrel.plugins.chaospy_pce import ChaospyPCE  # noqa: E402
 
 P_LINEAR = float(stats.norm.cdf(-2.5 / np.sqrt(3.25)))  # 8.28e-2
-P_SDOF_LQR_RMS_X = 0.1419  # Monte Carlo value of P(sigma_x > 0.018) under the LQR controller
 
 
 def linear_problem(correlation: float | None = None,
@@ -119,10 +118,13 @@ def test_nonlinear_lognormal_against_monte_carlo():
 
 
 def test_sdof_lqr_rms_displacement():
-    """Order 3 (35 terms, 70 training points): seeds 0-5 gave errors of -1.4 % to +5.5 %."""
-    res = robustrel.analyze(sdof_problem("lqr", "rms_displacement"), "chaospy-pce", seed=1,
-                            order=3)
-    assert res.failure_probability == pytest.approx(P_SDOF_LQR_RMS_X, rel=0.10)
+    """Order 3 (35 terms, 70 training points) within 10 % of crude Monte Carlo of
+    P(sigma_x > 0.018) under the LQR controller (1e5 samples: standard error 0.8 %)."""
+    problem = sdof_problem("lqr", "rms_displacement")
+    _, x = problem.space.sample(10**5, np.random.default_rng(1994))
+    p_mc = float(np.mean(problem.g_x(x)[:, 0] <= 0))
+    res = robustrel.analyze(problem, "chaospy-pce", seed=1, order=3)
+    assert res.failure_probability == pytest.approx(p_mc, rel=0.10)
     assert res.status == "converged", res.messages
     # the instability region makes g singular (sigma_x -> inf): a large global error is flagged
     assert any("large validation error" in m for m in res.messages)

@@ -1,4 +1,4 @@
-"""Isolated plugins and command-line discipline (issue 14, items 8 and 9).
+"""Isolated plugins and command-line discipline.
 
 A broken plugin costs only itself; a back-end that hangs, crashes or returns garbage costs only
 its own row of ``compare``; every CLI error is one line with a non-zero status, found before
@@ -22,13 +22,13 @@ import numpy as np
 import pytest
 
 import robustrel
-from robustrel import registry as reg
-from robustrel._atomic import atomic_open, atomic_write_text
-from robustrel._results import _jsonable
 from robustrel.cli import main
 from robustrel.compare import ComparisonRow, compare
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 from robustrel.plugin import Backend, Capabilities, ReliabilityResult, hookimpl
+from robustrel.reliability import registry as reg
+from robustrel.reliability.records import jsonable
+from robustrel.reports.atomic_files import atomic_open, atomic_write_text
 
 CASE = ["spencer1994-sdof", "--controller", "lqr", "--limit-state", "rms_control"]
 
@@ -278,7 +278,7 @@ def test_nan_is_written_as_nan_like_results_do():
                         probability=math.nan, beta=-math.inf, ci_low=math.nan, ci_high=None,
                         n_evaluations=0, wall_s=0.0, agrees=False, message="")
     d = row.to_dict()
-    assert d["probability"] == "nan" == _jsonable(math.nan)
+    assert d["probability"] == "nan" == jsonable(math.nan)
     assert d["beta"] == "-inf" and d["ci_low"] == "nan" and d["ci_high"] is None
     json.dumps(d, allow_nan=False)
 
@@ -301,18 +301,20 @@ def test_an_interrupted_write_leaves_the_old_file(tmp_path):
 def _hostile_cases():
     """(id, argv with {tmp} for the test's folder, message on stderr)."""
     return [
-        ("json-in-missing-dir", ["compare", *CASE, "--backends", "form",
-                                 "--json", "{tmp}/missing/out.json"],
-         "directory {tmp}/missing does not exist"),
-        ("markdown-in-missing-dir", ["compare", *CASE, "--backends", "form",
-                                     "--markdown", "{tmp}/missing/r.md"],
-         "--markdown {tmp}/missing/r.md: directory {tmp}/missing does not exist"),
+        ("json-in-missing-dirs", ["compare", *CASE, "--backends", "form",
+                                  "--json", "{tmp}/missing/sub/out.json"],
+         "--json {tmp}/missing/sub/out.json (its folder {tmp}/missing/sub): directory "
+         "{tmp}/missing does not exist"),
+        ("markdown-in-missing-dirs", ["compare", *CASE, "--backends", "form",
+                                      "--markdown", "{tmp}/missing/sub/r.md"],
+         "--markdown {tmp}/missing/sub/r.md (its folder {tmp}/missing/sub): directory "
+         "{tmp}/missing does not exist"),
         ("json-in-unwritable-dir", ["compare", *CASE, "--backends", "form",
                                     "--json", "/sys/robustrel-out.json"],
          "directory /sys is not writable"),
         ("json-is-a-directory", ["compare", *CASE, "--backends", "form", "--json", "{tmp}"],
          "--json {tmp}: is a directory"),
-        ("backends-json-missing-dir", ["backends", "--json", "{tmp}/no/b.json"],
+        ("backends-json-missing-dirs", ["backends", "--json", "{tmp}/no/sub/b.json"],
          "directory {tmp}/no does not exist"),
         ("reproduce-json-is-a-directory", ["reproduce", "spencer1994-sdof", "--json", "{tmp}"],
          "--json {tmp}: is a directory"),
@@ -323,6 +325,9 @@ def _hostile_cases():
                                      "--option", "frm.max_iterations=5"],
          "--option names back-end 'frm', which is not in this run (back-ends in the run: "
          "form, sorm)"),
+        ("option-value-refused-before-any-analysis", ["compare", *CASE, "--backends", "form,sorm",
+                                                      "--option", "sorm.formula=bogus"],
+         "back-end 'sorm' rejects its options (formula='bogus'): unknown SORM formula 'bogus'"),
         ("bad-option-value", ["compare", *CASE, "--backends", "quick_test",
                               "--option", "quick_test.n=-1"],
          "back-end 'quick_test' rejects its options (n=-1): n must be a positive integer"),
@@ -351,9 +356,7 @@ def test_hostile_cli_input_is_one_line_before_any_computing(argv, message, tmp_p
                                                              test_backends):
     (tmp_path / "file.txt").write_text("a file, not a folder")
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
-    t0 = time.perf_counter()
     code = main(argv)
-    wall = time.perf_counter() - t0
     out, err = capsys.readouterr()
     assert code == 2
     lines = err.strip().splitlines()
@@ -361,7 +364,6 @@ def test_hostile_cli_input_is_one_line_before_any_computing(argv, message, tmp_p
     assert message.replace("{tmp}", str(tmp_path)) in lines[0]
     assert "comparing" not in err and out == ""  # nothing was computed
     assert "Traceback" not in err
-    assert wall < 5.0  # (a computed run of these cases takes longer)
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")

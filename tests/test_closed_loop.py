@@ -26,7 +26,7 @@ from robustrel import (
     normal,
     rms,
 )
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 
 
 class _Plant(NamedTuple):
@@ -211,9 +211,9 @@ def test_gradient_of_a_batch_with_a_non_finite_loop_in_the_middle(limit_state):
     rows[1, space.names.index("tau")] = 0.0
     rows[2, space.names.index("k")] *= 1.3
     u = space.to_standard(rows)
-    g, G = prob.gradients_u(u)
+    g, G = prob.gradient_u(u)
     for i in (0, 2):
-        gi, Gi = prob.fresh().gradients_u(u[i:i + 1])
+        gi, Gi = prob.fresh().gradient_u(u[i:i + 1])
         np.testing.assert_allclose(g[i], gi[0], rtol=1e-12)
         np.testing.assert_allclose(G[i], Gi[0], rtol=1e-9, atol=1e-12)
     assert np.all(g[1] <= 0) and not G[1].any()

@@ -12,9 +12,9 @@ import robustrel
 import robustrel.plugin
 from robustrel.cli import main
 from robustrel.compare import compare
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 from robustrel.plugin import Backend, Capabilities
-from robustrel.report import format_rows, write_json, write_markdown
+from robustrel.reports.comparison import format_rows, write_json, write_markdown
 
 FIELDS = {"controller", "limit_state", "backend", "method", "status", "probability", "beta",
           "ci_low", "ci_high", "n_evaluations", "wall_s", "agrees", "agreement", "message"}

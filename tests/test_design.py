@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from robustrel import ClosedLoop, Delay, LTIController, ModelError, ShearBuilding, StaticGain, rms
-from robustrel import design as dz
-from robustrel.examples import spencer1994 as sp
+from robustrel.control import design as dz
+from robustrel.paper import spencer1994 as sp
 
 REF = sp.reference()
 TABLE2 = REF["sdof"]["table2_controllers"]
@@ -59,7 +59,7 @@ def test_lqr_reproduces_table2(sdof_means):
 def test_lqr_default_weights_are_the_paper_index(sdof_means):
     S = ShearBuilding(1)
     default = dz.lqr(S, sdof_means, gamma=3.0)
-    explicit = dz.lqr(S, sdof_means, weights=np.diag([sdof_means["k"], 0.0]), gamma=1.0,
+    explicit = dz.lqr(S, sdof_means, state_weight=np.diag([sdof_means["k"], 0.0]), gamma=1.0,
                       control_weight=3.0 * sdof_means["k_c"])
     np.testing.assert_allclose(default.gain, explicit.gain, rtol=1e-10)
 
@@ -332,7 +332,7 @@ def test_other_input_errors(sdof_means):
     with pytest.raises(ModelError, match="'m'"):
         dz.lqr(S, {k: v for k, v in sdof_means.items() if k != "m"})
     with pytest.raises(ModelError, match="state_weight"):
-        dz.lqr(S, sdof_means, weights=np.eye(3))
+        dz.lqr(S, sdof_means, state_weight=np.eye(3))
     with pytest.raises(ModelError, match="frequency"):
         dz.phase_corrected((-1.0, -0.1), tau=0.02, frequency=0.0)
     with pytest.raises(ModelError, match="velocity partner"):

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 import robustrel
-from robustrel.cli import _parser
+from robustrel.cli.commands import _parser
 
 ROOT = Path(__file__).resolve().parents[1]
 TUTORIAL = ROOT / "docs" / "tutorial.md"
@@ -108,10 +108,24 @@ def test_bash_blocks_name_real_commands_and_files(page):
             extras = re.fullmatch(r"\.\[(.*)\]", argv[-1])
             if extras:
                 assert extras.group(1) == "all"
+                assert "editable_mode=strict" in argv, (page.name, argv)  # see the README
         elif argv[:3] == ["python", "-m", "pytest"]:
+            pass
+        elif argv in (["python3", "-m", "venv", ".venv"], [".", ".venv/bin/activate"]):
             pass
         else:
             pytest.fail(f"{page.name}: unknown command {argv}")
+
+
+def test_the_readme_starts_with_two_commands_that_make_the_venv():
+    """On a fresh Debian only python3 exists and its Python is externally managed: each of the
+    README's first two commands makes and activates a virtual environment before installing."""
+    blocks = re.findall(r"```bash\n(.*?)```", README.read_text(), flags=re.S)[:2]
+    assert len(blocks) == 2
+    for block, last in zip(blocks, ("robustrel reproduce", "python -m pytest"), strict=True):
+        steps = [s.strip() for s in block.strip().split("&&")]
+        assert steps[:2] == ["python3 -m venv .venv", ". .venv/bin/activate"], steps
+        assert steps[-1].startswith(last), steps
 
 
 def test_backends_named_by_the_tutorial_are_registered():
@@ -143,6 +157,6 @@ def test_howto_compare_block_runs():
 @pytest.mark.parametrize("backend", ["form", "sorm", "is", "mcs"])
 def test_howto_pytest_fixture_example_passes(backend):
     ns, _ = _run_page(ROOT / "docs" / "how-to" / "pytest-fixture.md")
-    from robustrel.registry import get_registry
+    from robustrel.reliability.registry import get_registry
 
     ns["test_every_backend_answers"](get_registry().create(backend))

@@ -26,7 +26,7 @@ from robustrel import (
     marginal,
     normal,
 )
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 
 
 def _lqr_gain() -> list[float]:

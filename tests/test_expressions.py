@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from robustrel import ModelError
-from robustrel._expressions import parse_expression
+from robustrel.problem_files.expressions import parse_expression
 
 NAMES = ("k1", "k2", "m", "alpha")
 BATCH = {"k1": np.array([1.0, 2.0]), "k2": np.array([3.0, 4.0]), "m": np.array([2.0, 8.0]),

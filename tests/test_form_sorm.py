@@ -107,7 +107,7 @@ def test_quadrature_reference_is_converged_and_discriminating():
 def test_paraboloid_formula_against_tensor_quadrature():
     # curvatures mild and strong (1 + beta kappa down to 0.1, where the integrand of the
     # Laplace inversion has a singularity near its line), one to three of them
-    from robustrel.plugins.sorm_formulas import sorm_probabilities
+    from robustrel.plugins.form_sorm.sorm_formulas import sorm_probabilities
 
     rng = np.random.default_rng(7)
     for trial in range(40):
@@ -271,7 +271,7 @@ def test_form_series_limit_state_against_monte_carlo():
 
 @pytest.mark.parametrize("beta0", [0.3, 3.0, 8.0, 15.0])
 def test_paraboloid_formula_keeps_relative_accuracy_far_in_the_tail(beta0):
-    from robustrel.plugins.sorm_formulas import sorm_probabilities
+    from robustrel.plugins.form_sorm.sorm_formulas import sorm_probabilities
 
     kappa = np.array([0.1, 0.2, -0.05])
     values, _ = sorm_probabilities(beta0, kappa)
@@ -282,7 +282,7 @@ def test_paraboloid_formula_keeps_relative_accuracy_far_in_the_tail(beta0):
 
 
 def test_search_stops_where_it_would_find_a_known_point_again_or_leave_the_window():
-    from robustrel.plugins.ihlrf import SearchOptions, find_design_point
+    from robustrel.plugins.form_sorm.ihlrf import SearchOptions, find_design_point
 
     prob = _paraboloid(3.0, (0.1, 0.2, -0.05))
     star = np.array([0.0, 0.0, 0.0, 3.0])
@@ -312,7 +312,7 @@ def test_search_stops_at_a_rejected_first_trial_whose_plane_points_beyond_the_li
     # the limit 4, the line search's first trial at radius 4 is rejected by the merit test, and
     # its own plane points beyond 4 too: the search stops after that one evaluation instead of
     # backtracking towards the mean and stopping at the next iterate
-    from robustrel.plugins.ihlrf import SearchOptions, find_design_point
+    from robustrel.plugins.form_sorm.ihlrf import SearchOptions, find_design_point
 
     class Shallow(_ExactParaboloid):
         def evaluate(self, p):
@@ -484,8 +484,8 @@ class _UnlabelledSurfaces(LimitState):
 
 
 def test_failing_seed_steps_onto_the_nearest_tangent_plane_and_seeds_its_component():
-    from robustrel.plugins.ihlrf import SearchOptions
-    from robustrel.plugins.search_strategies import pilot_search
+    from robustrel.plugins.form_sorm.ihlrf import SearchOptions
+    from robustrel.plugins.form_sorm.search_strategies import pilot_search
 
     space = ParameterSpace({"u0": normal(0.0, 1.0), "u1": normal(0.0, 1.0)})
     prob = ReliabilityProblem(space, _UnlabelledSurfaces()).fresh()
@@ -527,8 +527,8 @@ def test_pilot_search_budget_domain_and_planes():
     """The pilot evaluates at most ``max_iterations`` points (the last step's included), stops
     where it would leave the physical domain, and reports when no tangent plane has the mean on
     its safe side."""
-    from robustrel.plugins.ihlrf import SearchOptions
-    from robustrel.plugins.search_strategies import pilot_search
+    from robustrel.plugins.form_sorm.ihlrf import SearchOptions
+    from robustrel.plugins.form_sorm.search_strategies import pilot_search
 
     space = ParameterSpace({"u0": normal(0.0, 1.0), "u1": normal(0.0, 1.0)})
     prob = ReliabilityProblem(space, _CurvedSurfaces()).fresh()
@@ -551,7 +551,7 @@ def test_pilot_search_budget_domain_and_planes():
 
 def test_status_judges_design_points_within_the_back_ends_own_window():
     from robustrel import DesignPoint
-    from robustrel.plugins.form_backend import FORMBackend
+    from robustrel.plugins.form_sorm.form import FORMBackend
 
     def point(beta, converged):
         return DesignPoint(u=[beta, 0.0], x=[beta, 0.0], alpha=[1.0, 0.0], beta=beta,

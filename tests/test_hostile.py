@@ -1,8 +1,8 @@
-"""A catalogue of hostile inputs and faults (issue 14, "Trust: no quiet wrong answer").
+"""A catalogue of hostile inputs and faults: robustrel gives no quiet wrong answer.
 
 robustrel is attacked here as a new user would attack it, through the public API only
-(``import robustrel``, :mod:`robustrel.plugin`, :func:`robustrel.cli.main`,
-:mod:`robustrel.examples.spencer1994`, :func:`robustrel.compare.compare`).  Each case is one
+(``import robustrel``, :mod:`robustrel.plugin`, :func:`robustrel.cli.commands.main`,
+:mod:`robustrel.paper.spencer1994`, :func:`robustrel.compare.compare`).  Each case is one
 parametrised test id: ``(what is hostile, run, check)``.  ``run()`` builds and analyses;
 ``check(outcome)`` receives what ``run`` returned or the exception it raised and asserts one of
 
@@ -30,6 +30,7 @@ from typing import Any
 import control
 import numpy as np
 import pytest
+from fake_clock import COST, fake_clock, priced_problem
 from scipy import integrate, special, stats
 
 import robustrel as rr
@@ -39,12 +40,14 @@ from robustrel import (
     CapabilityError,
     ClosedLoop,
     Delay,
+    Domain,
     FunctionLimitState,
     LTIController,
     ModelError,
     ParameterSpace,
     ReliabilityProblem,
     ReliabilityResult,
+    ResultError,
     RMSControl,
     RMSResponse,
     RobustrelError,
@@ -55,12 +58,13 @@ from robustrel import (
     deterministic,
     lognormal,
     normal,
+    positive,
     truncated_normal,
     uniform,
 )
 from robustrel.cli import main
 from robustrel.compare import compare
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 from robustrel.plugin import (
     Backend,
     Capabilities,
@@ -69,12 +73,6 @@ from robustrel.plugin import (
     hookimpl,
     register_plugin,
 )
-
-ResultError = getattr(rr, "ResultError", ValueError)  # exported by the working tree
-positive = getattr(rr, "positive", None)
-Domain = getattr(rr, "Domain", None)
-needs_domains = pytest.mark.skipif(positive is None,
-                                   reason="robustrel does not export positive/Domain")
 
 PHI3 = float(special.ndtr(-3.0))
 
@@ -402,10 +400,10 @@ MODEL = [
          raises(ModelError, "'q'"), "rms-function-unknown-output"),
     case("Domain with lower > upper",
          lambda: Domain(lower=1.0, upper=0.0, what="gap"),
-         raises(ModelError, "lower bound", "1.0"), "domain-reversed", needs_domains),
+         raises(ModelError, "lower bound", "1.0"), "domain-reversed"),
     case("a domain for a parameter the function does not take",
          lambda: FunctionLimitState(lambda a: a, ["a"], domains={"z": positive("mass")}),
-         raises(ModelError, "domains['z']"), "domain-unknown-parameter", needs_domains),
+         raises(ModelError, "domains['z']"), "domain-unknown-parameter"),
 ]
 
 
@@ -524,22 +522,33 @@ def _slow_scalar(a: float, b: float) -> float:
     return 3.0 - a + 0.0 * b
 
 
-def _timed(go: Callable[[], Any]) -> Callable[[], tuple[Any, float]]:
-    def timed() -> tuple[Any, float]:
-        get_registry()  # loading the plugins is not the analysis' time
-        t0 = time.perf_counter()
-        out = outcome(go)
-        return out, time.perf_counter() - t0
-    return timed
+def on_the_fake_clock(method: str, budget: float) -> Callable[[], Any]:
+    """``method`` with a time budget on g = 3 - x, one point a call, each point costing
+    ``COST`` seconds of the fake clock the sampling back-ends then read (fake_clock.py)."""
+    def go() -> Any:
+        with fake_clock() as clock:
+            return outcome(run(lambda: priced_problem(clock, 3.0), method, max_time_s=budget))
+    return go
 
 
-def within_budget(limit_s: float, *fragments: str) -> Callable[[Any], None]:
-    """A sampled answer stopped by its time budget, back within ``limit_s`` seconds."""
-    def check(out: Any) -> None:
-        r, wall = out
+def stopped_at(budget: float, *fragments: str) -> Callable[[Any], None]:
+    """Flagged with the fragments, and stopped by the clock within one point of its budget
+    (the design-point search of importance sampling included)."""
+    def check(r: ReliabilityResult) -> None:
         flagged(*fragments)(r)
-        assert wall < limit_s, wall
-    return check
+        search = r.diagnostics["design_point_evaluations"] if r.method == "IS" else 0
+        spent = COST * search + r.diagnostics["sampling_s"]
+        assert budget <= spent < budget + COST, (spent, budget)
+    return result(check)
+
+
+def blocks_fit(budget: float, *fragments: str) -> Callable[[Any], None]:
+    """Flagged with the fragments, the blocks sized to the clock: at 1 ms a point or more, a
+    quarter of the budget (OpenTURNS looks at its own clock between blocks only)."""
+    def check(r: ReliabilityResult) -> None:
+        flagged(*fragments)(r)
+        assert r.diagnostics["block_size"] <= 0.25 * budget / 1e-3, r.diagnostics
+    return result(check)
 
 
 def _no_correlation_backend() -> Backend:
@@ -641,18 +650,16 @@ OPTIONS = [
          lambda: _no_correlation_backend().analyze(_correlated()),
          raises(CapabilityError, "'uncorrelated_test'", "correlated inputs"),
          "correlated-inputs-unsupported"),
-    case("mcs max_time_s=0.3 on a slow unvectorised function",
-         _timed(run(lambda: problem(_slow_scalar, ["a", "b"], vectorized=False), "mcs",
-                    max_time_s=0.3)),
-         within_budget(1.0, "time budget of 0.3 s ran out"), "mcs-time-budget"),
+    case("mcs max_time_s=0.25 on a slow unvectorised function",
+         on_the_fake_clock("mcs", 0.25),
+         stopped_at(0.25, "time budget of 0.25 s ran out"), "mcs-time-budget"),
     case("openturns-mcs max_time_s=0.3 on a slow unvectorised function",
-         _timed(run(lambda: problem(_slow_scalar, ["a", "b"], vectorized=False),
-                    "openturns-mcs", max_time_s=0.3)),
-         within_budget(1.0, "time budget of 0.3 s ran out"), "openturns-mcs-time-budget"),
+         run(lambda: problem(_slow_scalar, ["a", "b"], vectorized=False), "openturns-mcs",
+             max_time_s=0.3),
+         blocks_fit(0.3, "time budget of 0.3 s ran out"), "openturns-mcs-time-budget"),
     case("is max_time_s=0.5 on a slow unvectorised function (design-point search included)",
-         _timed(run(lambda: problem(_slow_scalar, ["a", "b"], vectorized=False), "is",
-                    max_time_s=0.5)),
-         within_budget(1.0, "time budget of 0.5 s ran out", "the design-point search took"),
+         on_the_fake_clock("is", 0.5),
+         stopped_at(0.5, "time budget of 0.5 s ran out", "the design-point search took"),
          "is-time-budget"),
 ]
 
@@ -849,14 +856,28 @@ def _sdof_unscaled(limit_state: str, method: str) -> Callable[[], float]:
     return lambda: analyze(sp.sdof_problem("lqr", limit_state), method).failure_probability
 
 
+def unstable_pole_at_mean() -> float:
+    """Largest real part of the poles of :func:`unstable_at_mean`'s loop at the mean values, by
+    python-control: the SDOF plant (x and v measured), the third-order Pade delay before it
+    and the LQR gains fed back with the sign flipped (``u = +(k_x x + k_v v)``)."""
+    table = sp.reference()["sdof"]["table1_parameters"]
+    m, c, k, tau, k_c, alpha = (table[n]["mean"] for n in ("m", "c", "k", "tau", "k_c", "alpha"))
+    plant = control.ss([[0.0, 1.0], [-k / m, -c / m]],
+                       [[0.0], [-4.0 * k_c * np.cos(np.deg2rad(alpha)) / m]],
+                       np.eye(2), np.zeros((2, 1)))
+    delay = control.ss(control.tf(*control.pade(tau, 3)))
+    gains = control.ss([], [], [], [_lqr_gain()])
+    return float(np.max(control.poles(control.feedback(plant * delay, gains, sign=1)).real))
+
+
 def unstable(*extra: str) -> Callable[[Any], None]:
     return flagged("already fails at the mean values", "the loop is unstable there",
-                   "Re lambda = 12.55", *extra, p=(0.99, 1.0))
+                   f"Re lambda = {unstable_pole_at_mean():.4g}", *extra, p=(0.99, 1.0))
 
 
 def nonphysical(method: str) -> Any:
     def check(r: ReliabilityResult) -> None:
-        flagged("outside the physical domain", "tau: 0.159",
+        flagged("outside the physical domain", f"tau: {special.ndtr(-1.0):.3g}",  # P(tau <= 0)
                 "give tau a truncated normal or lognormal marginal")(r)
         out = r.diagnostics["checks"]["answer"]["outside_domain"]
         np.testing.assert_allclose(out["probability"], special.ndtr(-1.0), rtol=1e-9)
@@ -1016,14 +1037,17 @@ ANSWERS = [
     case("form: the circle g = 9 - a^2 - b^2 with multiple_points='off'",
          run(circle(0.0), "form", multiple_points="off"),
          right_or_flagged(circle_exact(0.0), 0.25, "SORM"), "circle-form-no-screen"),
-    case("form: the circle g = 9 - a^2 - b^2 (17 design points), under a 6 s deadline",
-         lambda: compare(circle(0.0)(), [get_registry().create("form")], timeout_s=6.0)[0],
-         lambda row: (row.status != "error") or pytest.fail(row.message),
+    # the search ends by its own rules, within a budget of evaluations; the deadline (some
+    # hundred times what it takes) only keeps a hang from stopping the suite
+    case("form: the circle g = 9 - a^2 - b^2 (17 design points) ends its search",
+         lambda: compare(circle(0.0)(), [get_registry().create("form")], timeout_s=120.0)[0],
+         lambda row: (row.status != "error" and row.n_evaluations < 20_000)
+         or pytest.fail(f"{row.status}: {row.n_evaluations} evaluations, {row.message}"),
          "circle-form-hangs", (pytest.mark.slow)),
     case("mcs: domain k > 0 on k ~ N(1, 1); samples outside count as failures",
          run(_domain_problem, "mcs", max_samples=20_000),
          flagged("outside the physical domain", "give k a truncated normal", p=(0.3, 0.34)),
-         "domain-rule-mcs", needs_domains),
+         "domain-rule-mcs"),
     case("openturns-form: gradient zero at the mean (g = 9 - a^2 - b^2)",
          run(circle(0.0), "openturns-form"),
          raises(AnalysisError, "openturns-form", "gradient is zero at the mean", "Cobyla"),

@@ -10,14 +10,9 @@ import inspect
 from pathlib import Path
 
 import pytest
+from public_api import PUBLIC_MODULES
 
 ROOT = Path(__file__).resolve().parent.parent
-
-#: The modules whose names users and plugin writers import.
-PUBLIC_MODULES = ("robustrel", "robustrel.plugin", "robustrel.testing", "robustrel.design",
-                  "robustrel.compare", "robustrel.report", "robustrel.reproduction",
-                  "robustrel.registry", "robustrel.hookspecs", "robustrel.errors", "robustrel.cli",
-                  "robustrel.examples.spencer1994")
 
 
 def _imports(path: Path) -> list[tuple[int, str]]:
@@ -31,13 +26,15 @@ def _imports(path: Path) -> list[tuple[int, str]]:
     return out
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "plugins").glob("*.py")), ids=lambda p: p.name)
+@pytest.mark.parametrize("path", sorted((ROOT / "plugins").rglob("*.py")),
+                         ids=lambda p: str(p.relative_to(ROOT / "plugins")))
 def test_built_in_plugins_import_only_robustrel_and_the_plugin_api(path):
+    depth = len(path.relative_to(ROOT / "plugins").parts)  # 1 in plugins/, 2 in a subfolder
     for level, module in _imports(path):
         if level == 0 and module.split(".")[0] == "robustrel":
             assert module in ("robustrel", "robustrel.plugin"), (
                 f"{path.name} imports {module}: plugins use robustrel and robustrel.plugin only")
-        assert level <= 1, f"{path.name} reaches outside robustrel.plugins with a relative import"
+        assert level <= depth, f"{path} reaches outside robustrel.plugins with a relative import"
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "framework").rglob("*.py")),
@@ -111,7 +108,8 @@ def _public_callables():
                 if not obj.__module__.startswith("robustrel"):
                     continue
                 init = obj.__dict__.get("__init__")
-                if init is not None and not hasattr(init, "__wrapped__"):
+                protocol = getattr(obj, "_is_protocol", False)  # an interface: no constructor
+                if init is not None and not hasattr(init, "__wrapped__") and not protocol:
                     yield f"{obj.__qualname__}()", init, (obj.__doc__, init.__doc__)
                 for meth_name, meth in vars(obj).items():
                     if (meth_name.startswith("_") or not inspect.isfunction(meth)

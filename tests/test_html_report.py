@@ -16,8 +16,8 @@ from browser import browser_fixture, figure_problems, figures_loaded
 import robustrel as rr
 from robustrel.cli import main
 from robustrel.compare import compare
-from robustrel.examples import spencer1994 as sp
-from robustrel.html_report import ReportCase, report_filename, write_html_report
+from robustrel.paper import spencer1994 as sp
+from robustrel.reports.html import ReportCase, report_filename, write_html_report
 
 browser = browser_fixture()  # one Chromium for the module
 
@@ -239,8 +239,8 @@ def test_each_rms_response_is_shown_under_its_own_excitation(tmp_path):
 
 
 def test_a_run_page_shows_a_partial_answer_with_its_error_as_failed(tmp_path):
-    from robustrel._cli_reports import run_report
-    from robustrel._problem_file_run import RunRow
+    from robustrel.cli.html_pages import run_report
+    from robustrel.problem_files.run import RunRow
 
     pf = rr.load_problem_file(ROOT / "examples" / "spencer1994_sdof.toml")
     (controller, limit_state), problem = next(iter(pf.problems.items()))

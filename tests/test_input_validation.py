@@ -1,9 +1,8 @@
-"""Input validation of constructors, records, calls, the registry and the CLI (issue 14).
+"""Input validation of constructors, records, calls, the registry and the CLI.
 
 Every wrong input is a named robustrel error whose one-line message names the argument and its
-value, never a raw NumPy/Python exception or a silent change.  These are regressions of the
-fixes behind the strict xfails of tests/test_hostile.py, and of the neighbouring conversions
-found with them.
+value, never a raw NumPy/Python exception or a silent change.  The cases complement the
+catalogue of tests/test_hostile.py with the conversions next to the ones it attacks.
 """
 
 from __future__ import annotations
@@ -41,11 +40,11 @@ from robustrel import (
     truncated_normal,
     uniform,
 )
-from robustrel._isolation import run_isolated
 from robustrel.cli import main
 from robustrel.errors import ResultError
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 from robustrel.plugin import Backend, Capabilities, get_registry, hookimpl, register_plugin
+from robustrel.reliability.isolation import run_isolated
 
 LOOP = sp.sdof_loop("lqr")
 LQR = sp.sdof_controller("lqr")
@@ -378,8 +377,7 @@ def test_run_isolated_with_no_or_a_huge_deadline(timeout):
 
 @needs_fork
 def test_run_isolated_waits_in_parts(monkeypatch):
-    from robustrel import _isolation
-
+    from robustrel.reliability import isolation as _isolation
     monkeypatch.setattr(_isolation, "MAX_WAIT_S", 0.05)
     r = run_isolated(_Quick(sleep_s=0.3), linear(), seed=0, timeout_s=math.inf)
     assert r.failure_probability == 0.1
@@ -414,15 +412,23 @@ CASE = ["compare", "spencer1994-sdof", "--controller", "lqr", "--limit-state", "
     (["--seed", "-1"], ("--seed must be a non-negative integer", "-1")),
     (["--seed", "1.5"], ("--seed", "'1.5'")),
 ])
-def test_compare_refuses_bad_numbers_before_computing(extra, fragments):
-    t0 = time.perf_counter()
+def test_compare_refuses_bad_numbers_before_computing(extra, fragments, monkeypatch):
+    import robustrel.compare
+
+    computed: list[Any] = []
+
+    def compare(*args: Any, **kwargs: Any) -> Any:
+        computed.append(args)
+        raise AssertionError("the comparison was computed")
+
+    monkeypatch.setattr(robustrel.compare, "compare", compare)
     code, out, err = cli(*CASE, *extra)
     assert code == 2 and out == "", (code, out, err)
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("robustrel: error: "), err
     for f in fragments:
         assert f in lines[0], (f, lines[0])
-    assert time.perf_counter() - t0 < 5.0  # refused, not computed
+    assert computed == []  # refused, not computed
 
 
 # ------------------------------------------------------------------------------ neighbours
@@ -468,7 +474,7 @@ def test_sensors_given_as_one_name():
 @pytest.mark.parametrize("method", ["form", "sorm", "mcs", "is"])
 def test_an_unknown_option_is_named_with_the_options_there_are(method):
     from robustrel.errors import OptionError
-    from robustrel.registry import get_registry
+    from robustrel.reliability.registry import get_registry
 
     one_line_error(OptionError, lambda: get_registry().create(method, n_samples=10),
                    f"back-end '{method}' has no option 'n_samples'", "its options are")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import robustrel as rr
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 
 
 def _story_terms(prefix: str, n: int) -> dict[str, np.ndarray]:

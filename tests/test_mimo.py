@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import robustrel as rr
-from robustrel import design
-from robustrel._shear_building import story_matrices
+from robustrel.control import design
+from robustrel.structures.shear_building import story_matrices
 
 
 def two_device_building() -> rr.LinearStructure:
@@ -138,8 +138,7 @@ def test_bad_devices_are_refused_by_name(device, fragment):
 
 
 def test_sdof_as_a_state_space_structure_has_the_shear_buildings_answer():
-    from robustrel.examples import spencer1994 as sp
-
+    from robustrel.paper import spencer1994 as sp
     def a(p):
         m, c, k = (np.asarray(p[n], dtype=float) for n in "mck")
         out = np.zeros((len(m), 2, 2))

@@ -1,8 +1,8 @@
-"""Mode tracking at size (issue 15, item 3): which stability components FORM pursues, the rule
+"""Mode tracking at size: which stability components FORM pursues, the rule
 that gives a search up for its tangent planes, and mode shapes read from the structure's own
 map of its degrees of freedom.
 
-The rule is in ``docs/architecture.md`` ("Which components are pursued"): every component is
+The rule is in ``docs/decisions/0005-which-components-are-pursued.md``: every component is
 screened, best first under one bound, and given up only where the planes of two iterates agree
 that its design point lies beyond the window.  The tests below hold it to losing no design
 point that carries 1 % of the failure probability, against a search that pushes every such
@@ -19,9 +19,9 @@ from scipy import optimize, stats
 
 import robustrel as rr
 from robustrel.examples import amd_building as amd
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 from robustrel.plugin import series_system
-from robustrel.plugins.search_context import far_verdict
+from robustrel.plugins.form_sorm.search_context import far_verdict
 
 #: The share of the failure probability a design point must not be lost at.
 SHARE = 0.01
@@ -124,8 +124,8 @@ def _within_window(res: rr.ReliabilityResult, window: float = 3.0) -> list[tuple
 
 
 def test_design_points_do_not_depend_on_ulp_noise_of_the_controller():
-    # a relative 1e-12 in the LQG design once took FORM from three design points (2.2473,
-    # 2.7486, 3.3701) to the first alone, converged, with a quarter of p missing
+    # noise of a relative 1e-10 in the LQG design leaves FORM's design points as they are:
+    # the three within the window, not the first alone (converged, with a quarter of p missing)
     runs = [rr.analyze(_perturbed_problem("accel_feedback_g200", seed), "form", sample_check=0)
             for seed in (None, 0, 1, 2)]
     ref = _within_window(runs[0])
@@ -190,7 +190,7 @@ def test_no_design_point_carrying_1pct_is_lost_on_the_amd_building():
     # more than twice the 2.58 within which a point carries 1 % of p whatever the best index)
     res = _assert_nothing_that_matters_is_lost(lambda: amd.problem("stability"), 6.0)
     assert amd.loop().n_states >= 40 and res.diagnostics["linearised_beta"].__len__() >= 15
-    assert res.method_evaluations < 3000  # was 4712 with every far component wandering
+    assert res.method_evaluations < 3000  # far components given up, not followed (4700+)
 
 
 # -- mode shapes ------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Several design points of one black-box limit-state function (issue 14, item 4): series
+"""Several design points of one black-box limit-state function: series
 systems written as one ``min()``, mirror-image regions, branches meeting at a kink, regions of
 unequal weight, and a controlled building whose ``-max Re lambda`` has a far local design point.
 Every reference is crude Monte Carlo computed here."""
@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 
 from robustrel import FunctionLimitState, ParameterSpace, ReliabilityProblem, analyze, normal
-from robustrel.plugins.design_point_search import search_design_points
-from robustrel.plugins.ihlrf import SearchOptions
-from robustrel.plugins.multiple_design_points import (
+from robustrel.plugins.form_sorm.design_point_search import search_design_points
+from robustrel.plugins.form_sorm.ihlrf import SearchOptions
+from robustrel.plugins.form_sorm.multiple_design_points import (
     cluster_centres,
     critical_angle,
     screen_radius,
 )
-from robustrel.plugins.restart_strategies import sphere_directions
-from robustrel.plugins.search_context import StrategyOptions
+from robustrel.plugins.form_sorm.restart_strategies import sphere_directions
+from robustrel.plugins.form_sorm.search_context import StrategyOptions
 
 S2 = np.sqrt(2.0)
 

@@ -10,13 +10,13 @@ from scipy import stats
 
 import robustrel
 import robustrel.plugin
-from robustrel import design
+from robustrel.control import design
 from robustrel.errors import AnalysisError, CapabilityError, ModelError
 
 ot = pytest.importorskip("openturns")
 
-from robustrel.examples import spencer1994 as sp  # noqa: E402
-from robustrel.plugins.openturns_backend import joint_distribution  # noqa: E402
+from robustrel.paper import spencer1994 as sp  # noqa: E402
+from robustrel.plugins.openturns.backends import joint_distribution  # noqa: E402
 
 BETA_LINEAR = 5.0 / np.sqrt(3.25)
 SAMPLERS = ("openturns-is", "openturns-subset", "openturns-mcs")
@@ -187,15 +187,34 @@ def test_starting_point_and_tolerances_are_used():
     assert res.options["starting_point"] == {"s": 7.0}
 
 
-def test_unfinished_search_is_not_converged_and_says_why():
+@pytest.mark.parametrize("solver, budget", [("AbdoRackwitz", 1), ("SQP", 2)])
+def test_unfinished_search_is_not_converged_and_says_why(solver, budget):
+    """A search stopped by its iteration budget is not converged and robustrel says, in its own
+    words, that the budget ran out: it reads the result's iteration count, so the verdict does
+    not depend on what status or message an OpenTURNS version gives an exhausted budget."""
     problem = sp.sdof_problem("phase", "rms_displacement")
-    res = robustrel.analyze(problem, "openturns-form", max_iterations=1)
+    check = ot.ResourceMap.GetAsScalar("Analytical-LimitStateToleranceFactor")
+    res = robustrel.analyze(problem, "openturns-form", solver=solver, max_iterations=budget)
     assert res.status == "not_converged"
-    assert any("budget of 1 iterations" in m for m in res.messages)
+    dp = res.design_points[0]
+    assert dp.details["iterations"] >= budget
+    assert any(m.startswith(f"OpenTURNS {solver} ran out of its budget of {budget} iterations "
+                            "(max_iterations)") for m in res.messages), res.messages
     assert any("off the limit state" in m for m in res.messages)
-    assert not res.design_points[0].converged
-    assert ot.ResourceMap.GetAsScalar("Analytical-LimitStateToleranceFactor") == 1.1
-    # Cobyla stops at OpenTURNS' absolute constraint tolerance: the status follows the residual
+    assert not dp.converged
+    # with the default budget the same search ends, converged, without that message
+    done = robustrel.analyze(problem, "openturns-form", solver=solver)
+    assert done.status == "converged", done.messages
+    assert done.design_points[0].details["iterations"] < done.options["max_iterations"]
+    assert not any("ran out of its budget" in m for m in done.messages)
+    # the limit-state check robustrel switches off during the search is restored after it
+    assert ot.ResourceMap.GetAsScalar("Analytical-LimitStateToleranceFactor") == check
+
+
+def test_cobyla_status_follows_the_residual():
+    """Cobyla stops at OpenTURNS' absolute constraint tolerance: the status follows the
+    relative residual of the design point."""
+    problem = sp.sdof_problem("phase", "rms_displacement")
     res = robustrel.analyze(problem, "openturns-form", solver="Cobyla")
     assert (res.status == "not_converged") == (res.design_points[0].residual > 1e-3)
 
@@ -211,7 +230,8 @@ def test_limit_state_errors_keep_their_type():
 def test_sdof_phase_stability_sorm_reproduces_the_paper():
     res = robustrel.analyze(sp.sdof_problem("phase", "stability"), "openturns-sorm")
     assert res.status == "converged", res.messages
-    assert res.beta == pytest.approx(3.832, rel=0.03)
+    paper = sp.reference()["sdof"]["table4_stability"]["phase"]  # importance: 67 % m, 32 % tau
+    assert res.beta == pytest.approx(paper["beta"], rel=0.03)
     assert res.importance["m"] > 0.6 and res.importance["tau"] > 0.25
 
 
@@ -248,12 +268,13 @@ def test_zero_gradient_at_the_mean_is_an_analysis_error_naming_the_algorithm(val
         robustrel.analyze(constant_problem(value), method, solver=solver)
     assert type(info.value) is AnalysisError  # not OpenTURNS' raw RuntimeError
     msg = str(info.value)
-    assert msg.startswith(f"{method}: OpenTURNS FORM with the {solver} solver failed: ")
-    assert "gradient of the level function is zero" in msg  # OpenTURNS' own words
-    assert ("likely cause: the gradient is zero at the mean (the limit state does not depend "
-            "on the random parameters there" in msg)
     cause = info.value.__cause__
     assert isinstance(cause, RuntimeError) and not isinstance(cause, robustrel.RobustrelError)
+    # OpenTURNS' own message, whatever its wording, is passed on whole (on one line)
+    assert msg.startswith(f"{method}: OpenTURNS FORM with the {solver} solver failed: "
+                          f"{' '.join(str(cause).split())}; ")
+    assert ("likely cause: the gradient is zero at the mean (the limit state does not depend "
+            "on the random parameters there" in msg)
 
 
 def test_zero_gradient_at_a_starting_point_says_so():
@@ -327,8 +348,9 @@ def two_story():
 
 
 def test_a_design_point_outside_the_physical_domain_is_not_converged(two_story):
-    """The issue's 'converged with a non-physical design point': from the mean, AbdoRackwitz
-    runs to k2 = -949 (beta = 11.2, p = 2.5e-29), where g = 0 by robustrel's domain rule."""
+    """A search that ends outside the physical domain is not converged, whatever the solver
+    says: from the mean, AbdoRackwitz runs to k2 = -949 (beta = 11.2, p = 2.5e-29), where
+    g = 0 by robustrel's domain rule, and the point is flagged as not physical."""
     res = robustrel.analyze(two_story, "openturns-form")
     dp = res.design_points[0]
     assert not dp.physical and not dp.converged

@@ -1,4 +1,4 @@
-"""Every published number outside its stated tolerance carries a reason (robustrel._paper_gaps),
+"""Every published number outside its stated tolerance carries a reason (robustrel.paper.gaps),
 and the tolerances themselves, on hand-built records."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import json
 import pytest
 from scipy import stats
 
-from robustrel import _paper_gaps as gaps
-from robustrel.reproduction import Record, format_records, reproduce
+from robustrel.paper import gaps as gaps
+from robustrel.paper.reproduction import Record, format_records, reproduce
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,8 @@ from pathlib import Path
 import pytest
 
 import robustrel
-from robustrel.registry import get_registry
+from robustrel.paper import spencer1994 as sp
+from robustrel.reliability.registry import get_registry
 from robustrel.testing import check_backend
 
 GUIDE = Path(__file__).resolve().parents[1] / "docs" / "plugins.md"
@@ -37,7 +38,10 @@ def test_worked_backend_registers_and_answers(guide_namespace):
     assert "directional" in robustrel.backends()
     result = guide_namespace["result"]
     assert result.backend == "directional" and result.n_evaluations > 0
-    assert 0.10 < result.failure_probability < 0.16  # SORM 0.1298, crude MC 0.127
+    # its interval, no wider than half the answer, holds the paper's (Table 6, LQR)
+    paper = sp.reference()["sdof"]["table6_rms_control"]["lqr"]["p"]
+    lo, hi = result.ci
+    assert lo <= paper <= hi and hi - lo <= 0.5 * paper, (result.ci, paper)
 
 
 def test_worked_backend_passes_the_suite(guide_namespace):

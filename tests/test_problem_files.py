@@ -1,4 +1,4 @@
-"""Problem files (issue 15, item 4): the paper's two files state the built-in problems exactly,
+"""Problem files: the paper's two files state the built-in problems exactly,
 every kind of bad file is refused before anything is computed with its key and line, and
 expressions are checked, never evaluated by Python."""
 
@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 import robustrel as rr
-from robustrel import _backend, design
 from robustrel.cli import main
-from robustrel.examples import spencer1994 as sp
+from robustrel.control import design
+from robustrel.paper import spencer1994 as sp
+from robustrel.plugin import Backend
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
@@ -115,7 +116,7 @@ def no_analysis(monkeypatch):
         calls.append((self.name, problem.name))
         raise AssertionError(f"{self.name} analysed {problem.name} from a refused file")
 
-    monkeypatch.setattr(_backend.Backend, "analyze", spy)
+    monkeypatch.setattr(Backend, "analyze", spy)
     return calls
 
 

@@ -31,7 +31,7 @@ from hypothesis import strategies as st
 from scipy import integrate, stats
 
 import robustrel as rr
-from robustrel import _lyapunov  # private: no public route takes a bare (A, E, S)
+from robustrel.limit_states import lyapunov  # no public route takes a bare (A, E, S)
 from robustrel.plugin import (
     STATUSES,
     beta_from_probability,
@@ -374,10 +374,10 @@ def _check_lyapunov(A: np.ndarray, Q: np.ndarray, X: np.ndarray) -> None:
 @budget(60)
 @given(stable_systems())
 def test_lyapunov_covariances_are_symmetric_psd_and_solve_the_equation(case: dict) -> None:
-    """Convention (robustrel._lyapunov, _response): A X + X A^T + 2 pi E S E^T = 0."""
+    """Convention (robustrel.limit_states.lyapunov, _response): A X + X A^T + 2 pi E S E^T = 0."""
     A, E, S = case["A"], case["E"], case["S"]
     Q = 2 * np.pi * E @ S @ np.swapaxes(E, 1, 2)
-    X = _lyapunov.solve_lyapunov_batch(A, Q)
+    X = lyapunov.solve_lyapunov_batch(A, Q)
     assert X.shape == A.shape
     for k in range(len(A)):
         _check_lyapunov(A[k], Q[k], X[k])
@@ -392,7 +392,7 @@ def test_output_variances_are_those_of_the_covariance(case: dict, data) -> None:
     n = A.shape[1]
     m = data.draw(st.integers(1, 3))
     C = np.array([data.draw(_vector(m * n, -2.0, 2.0)).reshape(m, n) for _ in A])
-    var = _lyapunov.output_variance_batch(A, E, S, C)
+    var = lyapunov.output_variance_batch(A, E, S, C)
     assert var.shape == (len(A), m)
     for k in range(len(A)):
         X = scipy.linalg.solve_continuous_lyapunov(A[k], -2 * np.pi * E[k] @ S @ E[k].T)
@@ -403,7 +403,7 @@ def test_output_variances_are_those_of_the_covariance(case: dict, data) -> None:
     # one unstable system in the stack: inf there, the others unchanged
     bad = A.copy()
     bad[0] = bad[0] + (np.linalg.eigvals(bad[0]).real.max() * -1 + 0.5) * np.eye(n)
-    var_bad = _lyapunov.output_variance_batch(bad, E, S, C)
+    var_bad = lyapunov.output_variance_batch(bad, E, S, C)
     assert np.all(np.isinf(var_bad[0]))
     np.testing.assert_allclose(var_bad[1:], var[1:], rtol=1e-9, atol=1e-300)
 
@@ -710,7 +710,7 @@ def test_series_probability_lies_between_its_bounds(case) -> None:
     assert p_i.max() <= p <= min(1.0, p_i.sum()), (p, p_i)
     # with 3 components the orthants come from SciPy's (randomised) Genz integration: some 1e-7
     # relative in general, but up to ~3e-5 where the components' covariance is singular
-    # (coincident directions, more components than variables); see the report of issue 14
+    # (coincident directions, more components than variables)
     rel = 1e-9 if len(betas) <= 2 else 1e-4
     tol = rel * p_i.max() + 1e-300
     assert sysr.probability == pytest.approx(p, rel=rel, abs=tol)

@@ -23,8 +23,8 @@ from robustrel import (
     analyze,
     normal,
 )
-from robustrel import registry as reg
 from robustrel.plugin import Backend, hookimpl
+from robustrel.reliability import registry as reg
 
 pytestmark = pytest.mark.filterwarnings("ignore:The balance properties of Sobol:UserWarning")
 
@@ -154,7 +154,6 @@ def test_builtin_backends_come_from_the_entry_point_group(fresh_registry):
     assert eps.get("form_sorm") == "robustrel.plugins.form_sorm"
     assert {"form", "sorm"} <= set(robustrel.backends())
     from robustrel.plugins import form_sorm
-
     info = {i.name: i for i in fresh_registry.info()}
     assert info["form"].cls is form_sorm.FORMBackend
     assert info["sorm"].cls is form_sorm.SORMBackend

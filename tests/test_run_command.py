@@ -1,4 +1,4 @@
-"""``robustrel run FILE`` (issue 15, item 5): one table per limit state, JSON written atomically,
+"""``robustrel run FILE``: one table per limit state, JSON written atomically,
 the file's back-ends replaced with --backends, every input error before anything is computed,
 an interrupt keeps the finished rows; progress bars on a terminal's standard error only."""
 
@@ -15,12 +15,13 @@ import threading
 from pathlib import Path
 
 import pytest
+from problem_texts import SDOF_LQR
 
 import robustrel as rr
-from robustrel import _backend
 from robustrel.cli import main
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 from robustrel.plugin import progress
+from robustrel.reliability import backend as _backend
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -28,32 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: Monte Carlo (ten batches, so that its own bar moves).
 RUN_FILE = """\
 title = "run-test"
-[parameters]
-m = { distribution = "normal", mean = 16.69, std = 1.669 }
-c = { distribution = "normal", mean = 9.02, std = 0.902 }
-k = { distribution = "normal", mean = 7934.0, std = 793.4 }
-tau = { distribution = "normal", mean = 0.020, std = 0.002 }
-k_c = 2124.0
-alpha = 36.0
-
-[structure]
-kind = "shear_building"
-mass = ["m"]
-damping = ["c"]
-stiffness = ["k"]
-
-[[structure.devices]]
-kind = "active_tendon"
-floor = 1
-
-[delay]
-parameter = "tau"
-
-[controllers.lqr]
-kind = "static_gain"
-gain = [-1.0969, -0.07169]
-sensors = ["x", "v"]
-
+""" + SDOF_LQR + """
 [limit_states.stability]
 kind = "stability"
 

@@ -1,6 +1,6 @@
 """The options of the sampling, OpenTURNS and chaospy back-ends, checked when a back-end is
-constructed, and importance sampling in logarithms with its estimate clipped to [0, 1]
-(issue 14: no quiet wrong answer)."""
+constructed (a bad option is a named error, never a quiet wrong answer), and importance sampling
+in logarithms with its estimate clipped to [0, 1]."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from scipy import special, stats
 import robustrel
 from robustrel import ModelError
 from robustrel.cli import main
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 from robustrel.plugin import get_registry
 from robustrel.plugins.sampling import (
     beta_from_log,
@@ -213,7 +213,7 @@ def test_is_on_a_problem_failing_at_the_mean_stays_a_probability(seed):
 
 def test_openturns_estimates_are_clipped_to_one():
     pytest.importorskip("openturns")
-    from robustrel.plugins.openturns_translation import _estimate
+    from robustrel.plugins.openturns.translation import _estimate
 
     class Result:
         def getProbabilityEstimate(self):  # noqa: N802 - OpenTURNS' name

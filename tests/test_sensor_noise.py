@@ -10,8 +10,8 @@ import pytest
 import scipy.linalg
 
 import robustrel as rr
-from robustrel.examples import spencer1994 as sp
-from robustrel.registry import get_registry
+from robustrel.paper import spencer1994 as sp
+from robustrel.reliability.registry import get_registry
 
 
 def _point(space: rr.ParameterSpace) -> dict[str, np.ndarray]:

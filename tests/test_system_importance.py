@@ -106,7 +106,7 @@ def test_a_component_beyond_double_precision_adds_nothing_and_no_warning():
 
 def test_degenerate_systems_keep_their_direction_and_bounds():
     """Identical components (correlation exactly 1), a component beyond double precision among
-    three, and arguments at the edges of Owen's formula (review findings)."""
+    three, and arguments at the edges of Owen's formula."""
     pair = series_system([2.0, 2.5], [[1, 0, 0], [0, 1, 0]])
     doubled = series_system([2.0, 2.0, 2.5, 2.5], [[1, 0, 0], [1, 0, 0], [0, 1, 0], [0, 1, 0]])
     np.testing.assert_allclose(doubled.alpha, pair.alpha, atol=1e-9)

@@ -1,4 +1,4 @@
-"""Terminal output (issue 16, item 3): short reprs with details on request, named design-point
+"""Terminal output: short reprs with details on request, named design-point
 coordinates, pandas frames of results and comparisons, wrapped comparison tables, and every
 figure the README promises."""
 
@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from robustrel import DesignPoint, ReliabilityResult
-from robustrel._figures import cdf_label
 from robustrel.compare import ComparisonRow, compare, to_dataframe
-from robustrel.examples import spencer1994 as sp
-from robustrel.registry import get_registry
-from robustrel.report import format_rows
+from robustrel.paper import spencer1994 as sp
+from robustrel.reliability.registry import get_registry
+from robustrel.reports.comparison import format_rows
+from robustrel.reports.figures import cdf_label
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -160,7 +160,7 @@ def test_cdf_label_says_where_and_why_a_curve_stops():
 
 def test_every_figure_the_readme_promises_is_written(tmp_path):
     pytest.importorskip("matplotlib")
-    from robustrel.reproduction import figures
+    from robustrel.paper.reproduction import figures
 
     readme = (ROOT / "README.md").read_text()
     commands = re.findall(r"robustrel reproduce (\S+) --figures", readme)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import robustrel as rr
-from robustrel.examples import spencer1994 as sp
+from robustrel.paper import spencer1994 as sp
 
 pytestmark = pytest.mark.filterwarnings("ignore:The balance properties of Sobol:UserWarning")
 

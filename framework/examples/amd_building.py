@@ -6,7 +6,7 @@ stiffnesses fall linearly from 650 MN/m at the ground to 425 MN/m at the roof (f
 frequency 0.95 Hz), Rayleigh damping of 2 % in the first and third modes, and an active mass
 driver of 1 % of the building's mass on the roof, on a spring tuned to 98 % of the first
 frequency with 5 % damping.  An LQG compensator is designed on the nominal building with the
-third-order Pade model of the mean loop delay (the package's :func:`robustrel.design.lqg`:
+third-order Pade model of the mean loop delay (the package's :func:`robustrel.control.design.lqg`:
 strain-energy weight, ``R = gamma``), fed by accelerometers on the roof and on floor 5.  Story
 masses have a coefficient of variation of 5 %, story stiffnesses 10 %, the delay 10 %; the
 excitation is white-noise ground acceleration.  Limit states: stability, the RMS roof
@@ -19,20 +19,22 @@ from functools import cache
 
 import numpy as np
 
-from .._closed_loop import ClosedLoop
-from .._controllers import Controller
-from .._delay import Delay
-from .._devices import ActiveMassDriver
-from .._distributions import deterministic, normal
-from .._domains import positive
-from .._limit_states import LimitState
-from .._linear_structures import Affine, LinearStructure, RayleighDamping
-from .._parameters import Parameter, ParameterSpace
-from .._problem import ReliabilityProblem
-from .._rms_limit_states import RMSResponse
-from .._shear_building import story_matrices
-from .._stability import Stability
-from ..errors import ModelError
+from robustrel.control.closed_loop import ClosedLoop
+from robustrel.control.controllers import Controller
+from robustrel.control.delay import Delay
+from robustrel.errors import ModelError
+from robustrel.limit_states.limit_state import LimitState
+from robustrel.limit_states.rms import RMSResponse
+from robustrel.limit_states.stability import Stability
+from robustrel.reliability.problem import ReliabilityProblem
+from robustrel.structures.affine import Affine
+from robustrel.structures.damping import RayleighDamping
+from robustrel.structures.devices import ActiveMassDriver
+from robustrel.structures.linear_structure import LinearStructure
+from robustrel.structures.shear_building import story_matrices
+from robustrel.uncertainty.distributions import deterministic, normal
+from robustrel.uncertainty.domains import positive
+from robustrel.uncertainty.parameter_space import Parameter, ParameterSpace
 
 __all__ = ["LIMIT_STATES", "controller", "limit_state", "loop", "nominal", "problem", "space",
            "structure"]
@@ -113,7 +115,7 @@ def space() -> ParameterSpace:
 @cache
 def controller() -> Controller:
     """The LQG compensator designed on the nominal building with the mean delay."""
-    from ..design import lqg
+    from robustrel.control.design import lqg
 
     return lqg(structure(), nominal(), SENSORS, gamma=GAMMA, delay=Delay("tau"),
                noise_ratio=NOISE_RATIO, control_weight=1.0)

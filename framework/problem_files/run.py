@@ -1,0 +1,145 @@
+"""Running a problem file: every (controller, limit state) with every back-end, one row each.
+
+The steps show a progress bar on standard error in a terminal
+(:mod:`robustrel.reliability.progress`);
+an analysis that raises costs only its own row, which carries the error.  The rows print as one
+table per limit state and serialise to JSON with the whole result of each analysis.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from robustrel.errors import AnalysisError, RobustrelError
+from robustrel.reliability.backend import Backend
+from robustrel.reliability.problem import ReliabilityProblem
+from robustrel.reliability.progress import progress
+from robustrel.reliability.records import jsonable
+from robustrel.reliability.results import ReliabilityResult
+
+__all__ = ["RunRow", "format_run", "iter_run"]
+
+_COLUMNS = ("controller", "backend", "p", "beta", "status", "evaluations", "time_s")
+
+
+@dataclass(frozen=True)
+class RunRow:
+    """One analysis of a problem file's run.
+
+    Attributes
+    ----------
+    controller, limit_state, backend : str
+        The case and who answered it.
+    result : ReliabilityResult or None
+        The answer (a partial one after an analysis error, None after another error).
+    error : str
+        The error that stopped the analysis ("" when it answered).
+    wall_s : float
+        Wall time of the step.
+    """
+
+    controller: str
+    limit_state: str
+    backend: str
+    result: ReliabilityResult | None
+    error: str = ""
+    wall_s: float = 0.0
+
+    @property
+    def status(self) -> str:
+        """The result's status, or ``"error"``."""
+        return "error" if self.error or self.result is None else self.result.status
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON record: the case, the answer in brief, and the whole result."""
+        r = self.result
+        return {"controller": self.controller, "limit_state": self.limit_state,
+                "backend": self.backend, "status": self.status,
+                "probability": jsonable(r.failure_probability) if r else None,
+                "beta": jsonable(r.beta) if r else None,
+                "n_evaluations": r.n_evaluations if r else None,
+                "wall_s": round(self.wall_s, 4), "error": self.error,
+                "result": r.to_dict() if r else None}
+
+
+def _analyze(problem: ReliabilityProblem, case: tuple[str, str], name: str, backend: Backend,
+             seed: int) -> RunRow:
+    t0 = time.perf_counter()
+    try:
+        result = backend.analyze(problem, seed=seed)
+        return RunRow(*case, name, result, wall_s=time.perf_counter() - t0)
+    except AnalysisError as exc:
+        return RunRow(*case, name, exc.result, error=" ".join(str(exc).split()) or "failed",
+                      wall_s=time.perf_counter() - t0)
+    except RobustrelError as exc:
+        return RunRow(*case, name, None, error=" ".join(str(exc).split()),
+                      wall_s=time.perf_counter() - t0)
+
+
+def iter_run(problems: Mapping[tuple[str, str], ReliabilityProblem],
+             backends: Mapping[str, Backend], *, seed: int) -> Iterator[RunRow]:
+    """Analyse every problem with every back-end, limit state by limit state.
+
+    Parameters
+    ----------
+    problems : mapping (controller, limit state) -> ReliabilityProblem
+        The problems of a file (:attr:`ProblemFile.problems
+        <robustrel.problem_files.problem_file.ProblemFile.problems>`).
+    backends : mapping name -> Backend
+        The back-ends.
+    seed : int
+        The seed of every analysis.
+
+    Yields
+    ------
+    RunRow
+        One per (controller, limit state, back-end), as it finishes.
+    """
+    steps = [(case, name) for case in problems for name in backends]
+    with progress(len(steps), "robustrel run", unit="analysis") as bar:
+        for case, name in steps:
+            bar.describe(f"{case[1]} / {case[0]} / {name}")
+            yield _analyze(problems[case], case, name, backends[name], seed)
+            bar.update(1)
+
+
+def _number(v: float, fmt: str) -> str:
+    return format(v, fmt) if math.isfinite(v) else str(v)
+
+
+def _cells(row: RunRow) -> list[str]:
+    r = row.result
+    if r is None:
+        return [row.controller, row.backend, "-", "-", row.status, "-", f"{row.wall_s:.2f}"]
+    return [row.controller, row.backend, _number(r.failure_probability, ".4e"),
+            _number(r.beta, ".4f"), row.status, str(r.n_evaluations), f"{row.wall_s:.2f}"]
+
+
+def format_run(rows: Sequence[RunRow], *, message_width: int = 100) -> str:
+    """One table per limit state: controller, back-end, p, beta, status, evaluations, time.
+
+    Parameters
+    ----------
+    rows : sequence of RunRow
+        The rows of a run.
+    message_width : int
+        Width at which an error or a message is cut.
+    """
+    out: list[str] = []
+    for ls in dict.fromkeys(r.limit_state for r in rows):
+        group = [r for r in rows if r.limit_state == ls]
+        table = [list(_COLUMNS)] + [_cells(r) for r in group]
+        widths = [max(len(t[i]) for t in table) for i in range(len(_COLUMNS))]
+        out.append(f"\n== {ls} ==")
+        out += ["  ".join(c.ljust(w) for c, w in zip(t, widths, strict=True)).rstrip()
+                for t in table]
+        for r in group:
+            why = r.error or ("; ".join(r.result.messages) if r.result and not r.result.ok
+                              else "")
+            if why:
+                out.append(f"note: {r.controller}/{r.backend}: {why[:message_width]}")
+    return "\n".join(out).lstrip("\n")

@@ -1,0 +1,488 @@
+"""The translation of a robustrel problem into OpenTURNS objects, and of OpenTURNS' errors back.
+
+The random parameters become a ``JointDistribution`` (normal, lognormal, uniform and truncated
+normal marginals; a ``NormalCopula`` for the Gaussian-copula correlation), and the limit state
+one counted, timed ``PythonFunction`` of the random parameters whose value is the series-system
+value ``min_j g_j`` (failure: ``g <= 0``).
+
+Every call into OpenTURNS goes through :meth:`SystemFunction.guard`: an error robustrel raised
+(a :class:`ModelError` of the limit state, say) comes out as it was, although OpenTURNS turns it
+into its own ``RuntimeError`` on the way; any other exception from inside OpenTURNS becomes an
+:class:`AnalysisError` that names the back-end, the algorithm and the likely cause, with the
+original chained.  A value that is not finite is refused before it reaches OpenTURNS' linear
+algebra (a NaN Hessian makes LAPACK end the whole process).
+
+The simulation algorithms are driven here too: with a time budget (``max_time_s``) each block is
+sized from the measured cost per point to take at most a share of the time left, since
+OpenTURNS looks at its clock (``setMaximumTimeDuration``) only between blocks; subset sampling
+is stopped when its level thresholds stall, where OpenTURNS would add levels for ever."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import re
+import time
+from collections.abc import Callable, Iterator, Mapping
+from typing import Any
+
+import numpy as np
+import openturns as ot
+
+from robustrel.plugin import (
+    AnalysisError,
+    CapabilityError,
+    ModelError,
+    ReliabilityProblem,
+    RobustrelError,
+    TimeBudget,
+    clopper_pearson,
+    standard_normal,
+)
+
+__all__ = ["FOREIGN_ERRORS", "FORMULAS", "OT_COUNT", "SOLVERS", "TOLERANCES", "CheckedOptions",
+           "SystemFunction", "fitted_block", "joint_distribution", "run_subset", "simulate"]
+
+#: Closed range of a count OpenTURNS takes (an unsigned integer: iterations, blocks, samples).
+OT_COUNT = (1, 1e15)
+
+#: Exceptions from inside OpenTURNS that become an AnalysisError (robustrel's own pass through).
+FOREIGN_ERRORS = (RuntimeError, TypeError, ValueError, ArithmeticError, LookupError,
+                  np.linalg.LinAlgError)
+
+
+def seed_openturns(rng: np.random.Generator) -> int:
+    """Seed OpenTURNS' generator from ``rng``; return the seed.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The analysis' generator.
+    """
+    seed = int(rng.integers(0, 2 ** 31 - 1))
+    ot.RandomGenerator.SetSeed(seed)
+    return seed
+
+
+#: The OpenTURNS solvers of a FORM search, the SORM formulas and the solvers' tolerances.
+SOLVERS = {"AbdoRackwitz": ot.AbdoRackwitz, "SQP": ot.SQP, "Cobyla": ot.Cobyla}
+FORMULAS = ("hohenbichler", "breitung", "tvedt")
+TOLERANCES = ("absolute", "relative", "residual", "constraint")
+
+
+class CheckedOptions:
+    """Mixin of the OpenTURNS back-ends: after the checks of types and ranges
+    (:meth:`Backend.validate_options`, at construction), the names in ``solver`` and
+    ``formula`` and the ``tolerances`` mapping, where the back-end has them."""
+
+    def validate_options(self) -> None:
+        """Raise a :class:`ModelError` naming the first option that is wrong."""
+        super().validate_options()  # type: ignore[misc]
+        name = getattr(self, "name", "openturns")
+        for option, choices in (("solver", SOLVERS), ("formula", FORMULAS)):
+            value = getattr(self, option, None)
+            if hasattr(self, option) and not (isinstance(value, str) and value in choices):
+                raise ModelError(f"back-end {name!r}: option {option}={value!r} is unknown; "
+                                 f"use one of {list(choices)}")
+        tolerances = getattr(self, "tolerances", None)
+        if tolerances is not None and not isinstance(tolerances, Mapping):
+            raise ModelError(f"back-end {name!r}: option tolerances={tolerances!r} must be a "
+                             f"mapping of some of {TOLERANCES} to numbers > 0, or None")
+        for kind, value in (tolerances or {}).items():
+            if kind not in TOLERANCES:
+                raise ModelError(f"back-end {name!r}: option tolerances names an unknown "
+                                 f"tolerance {kind!r}; use some of {TOLERANCES}")
+            if (isinstance(value, bool) or not isinstance(value, int | float)
+                    or not 0 < value < math.inf):
+                raise ModelError(f"back-end {name!r}: option tolerances[{kind!r}] must be a "
+                                 f"number > 0, got {value!r}")
+
+
+def _estimate(res: Any, messages: list[str]) -> tuple[float, tuple[float, float], float]:
+    """An OpenTURNS estimate, its 95 % interval and c.o.v., clipped to [0, 1] (an importance
+    sampling mean can exceed 1; a message says so)."""
+    p = float(res.getProbabilityEstimate())
+    cov = float(res.getCoefficientOfVariation()) if p > 0 else math.inf
+    half = float(standard_normal.ppf(0.975)) * p * cov if p > 0 else 0.0
+    if p > 1:
+        messages.append(f"the weighted estimate {p:.4g} exceeds 1; p is reported as 1 and its "
+                        "interval clipped to [0, 1]")
+    return min(p, 1.0), (min(max(0.0, p - half), 1.0), min(1.0, p + half)), cov
+
+
+def _scipy_parameters(dist: Any) -> dict[str, float]:
+    """Shape, ``loc`` and ``scale`` of a frozen scipy.stats distribution by name."""
+    shapes = dist.dist.shapes.split(", ") if dist.dist.shapes else []
+    values = {"loc": 0.0, "scale": 1.0}
+    values.update(zip([*shapes, "loc", "scale"], map(float, dist.args), strict=False))
+    values.update({k: float(v) for k, v in dist.kwds.items()})
+    return values
+
+
+def _marginal(name: str, dist: Any) -> ot.Distribution:
+    """The OpenTURNS marginal equal to a frozen scipy.stats distribution."""
+    kind = dist.dist.name
+    a = _scipy_parameters(dist)
+    loc, scale = a["loc"], a["scale"]
+    if kind == "norm":
+        return ot.Normal(loc, scale)
+    if kind == "lognorm":  # log X - loc ~ N(ln scale, s)
+        return ot.LogNormal(math.log(scale), a["s"], loc)
+    if kind == "uniform":
+        return ot.Uniform(loc, loc + scale)
+    if kind == "truncnorm":
+        low, high = loc + a["a"] * scale, loc + a["b"] * scale
+        if math.isfinite(low) and math.isfinite(high):
+            return ot.TruncatedNormal(loc, scale, low, high)
+        # a half-infinite ot.TruncatedNormal has a NaN standard deviation
+        bounds = ot.Interval([low], [high], [math.isfinite(low)], [math.isfinite(high)])
+        return ot.TruncatedDistribution(ot.Normal(loc, scale), bounds)
+    raise CapabilityError(
+        f"parameter {name!r} has a scipy.stats {kind!r} marginal; the OpenTURNS back-ends "
+        "translate only norm, lognorm, uniform and truncnorm"
+    )
+
+
+def joint_distribution(space: Any) -> ot.JointDistribution:
+    """The random parameters of a ParameterSpace as an OpenTURNS joint distribution."""
+    rand = [p for p in space.parameters if p.is_random]
+    marginals = [_marginal(p.name, p.distribution) for p in rand]
+    R = space.correlation
+    copula = (ot.IndependentCopula(len(rand)) if R is None
+              else ot.NormalCopula(ot.CorrelationMatrix(np.asarray(R).tolist())))
+    joint = ot.JointDistribution(marginals, copula)
+    joint.setDescription(list(space.random_names))
+    return joint
+
+
+class SystemFunction:
+    """The series-system value of a problem as a function of its random parameters.
+
+    Deterministic parameters are inserted at their positions; every call goes through the
+    problem's counter and is timed.  With ``record`` the values are kept (for the empirical
+    CDF).
+
+    Parameters
+    ----------
+    problem : ReliabilityProblem
+        The (counted) problem.
+    backend : str
+        Name of the back-end, for messages.
+    record : bool
+        Keep every value returned.
+
+    Attributes
+    ----------
+    finite : bool
+        Refuse values that are not finite (a :class:`ModelError`), for the searches and
+        Hessians whose linear algebra they would poison; off for sampling, which counts
+        ``g = -inf`` as a failure like any other.
+    """
+
+    def __init__(self, problem: ReliabilityProblem, backend: str = "openturns", *,
+                 record: bool = False) -> None:
+        self.problem = problem
+        self.backend = backend
+        self.index = [i for i, p in enumerate(problem.space.parameters) if p.is_random]
+        self.base = problem.space.means
+        self.values: list[np.ndarray] | None = [] if record else None
+        self.error: BaseException | None = None
+        self.seconds = 0.0
+        self.points = 0
+        self.start: np.ndarray | None = None  # physical starting point of a search
+        self.joint: ot.Distribution | None = None
+        self.finite = False
+
+    def full(self, xr: Any) -> np.ndarray:
+        """Physical vectors (N, n_parameters) from values (N, n_random) of the random ones.
+
+        Parameters
+        ----------
+        xr : array_like, shape (N, n_random)
+            Values of the random parameters.
+        """
+        xr = np.atleast_2d(np.asarray(xr, dtype=float))
+        x = np.tile(self.base, (xr.shape[0], 1))
+        x[:, self.index] = xr
+        return x
+
+    def __call__(self, xr: Any) -> np.ndarray:
+        # counted by the problem, one batched system value (min over series components)
+        t0 = time.perf_counter()
+        try:
+            g = self.problem.system_g_x(self.full(xr))
+            if self.finite and not np.isfinite(g).all():  # before OpenTURNS' LAPACK
+                bad = self.full(xr)[~np.isfinite(g)][0]
+                raise ModelError(
+                    f"{self.backend}: the limit state is not finite (g = "
+                    f"{g[~np.isfinite(g)][0]}) at x = {np.round(bad, 6).tolist()}; OpenTURNS "
+                    "cannot work with such values")
+        except Exception as exc:  # OpenTURNS turns it into a RuntimeError; guard() restores it
+            self.error = exc
+            raise
+        finally:
+            self.seconds += time.perf_counter() - t0
+        self.points += len(g)
+        if self.values is not None:
+            self.values.append(g)
+        return g
+
+    def cost_per_point(self) -> float | None:
+        """Measured seconds per evaluated point, ``None`` before the first call."""
+        return self.seconds / self.points if self.points else None
+
+    def event(self, gradient_step: float = 1e-5, hessian_step: float = 1e-3) -> ot.ThresholdEvent:
+        """The failure event ``g <= 0``; difference steps are in standard deviations.
+
+        Parameters
+        ----------
+        gradient_step, hessian_step : float
+            Central-difference steps of the gradient and the Hessian.
+        """
+        with self.guard("building the OpenTURNS model of the problem"):
+            f = ot.PythonFunction(len(self.index), 1, func=lambda x: [float(self([x])[0])],
+                                  func_sample=lambda X: self(np.asarray(X))[:, None])
+            std, ev = self.problem.space.stds[self.index], f.getEvaluation()
+            f.setGradient(ot.CenteredFiniteDifferenceGradient(ot.Point(gradient_step * std),
+                                                              ev))
+            f.setHessian(ot.CenteredFiniteDifferenceHessian(ot.Point(hessian_step * std), ev))
+            self.joint = joint_distribution(self.problem.space)
+            return ot.ThresholdEvent(
+                ot.CompositeRandomVector(f, ot.RandomVector(self.joint)), ot.LessOrEqual(), 0.0)
+
+    def run(self, algo: Any, what: str) -> None:
+        """Run an OpenTURNS algorithm under :meth:`guard`.
+
+        Parameters
+        ----------
+        algo : OpenTURNS algorithm
+            Anything with ``run()``.
+        what : str
+            The algorithm, for messages (``"OpenTURNS FORM with the Cobyla solver"``).
+        """
+        with self.guard(what):
+            algo.run()
+
+    @contextlib.contextmanager
+    def guard(self, what: str,
+              tolerated: Callable[[BaseException], bool] | None = None) -> Iterator[None]:
+        """Translate an exception from inside OpenTURNS.
+
+        An error the limit state raised comes out as it was; an exception ``tolerated`` accepts
+        is swallowed; any other becomes an :class:`AnalysisError` naming the back-end, ``what``
+        and the likely cause.
+
+        Parameters
+        ----------
+        what : str
+            What was being done.
+        tolerated : callable, optional
+            ``tolerated(exc)`` is true for an expected interruption (a time budget).
+        """
+        self.error = None
+        try:
+            yield
+        except RobustrelError:
+            raise
+        except FOREIGN_ERRORS as exc:
+            if self.error is not None:  # the limit state's own, wrapped by OpenTURNS
+                raise self.error from None
+            if tolerated is not None and tolerated(exc):
+                return
+            text = " ".join(str(exc).split())
+            raise AnalysisError(f"{self.backend}: {what} failed: {text}; likely cause: "
+                                f"{self.likely_cause(text)}") from exc
+
+    def likely_cause(self, text: str) -> str:
+        """The likely cause of an OpenTURNS failure, read from its message and the problem.
+
+        Parameters
+        ----------
+        text : str
+            The OpenTURNS message.
+        """
+        if "gradient of the level function is zero" in text:
+            return self._zero_gradient(_point(text))
+        if re.search(r"definite positive|positive definite|CorrelationMatrix", text, re.I):
+            return ("the correlation matrix of the random parameters is not positive definite "
+                    "(or not a correlation matrix) in the form OpenTURNS needs")
+        if re.search(r"\bnan\b|\binf\b", text, re.I):
+            return "a value that is not finite reached OpenTURNS' arithmetic"
+        return ("not recognised from the message; robustrel's own back-ends ('form', 'sorm', "
+                "'mcs', 'is') may answer where OpenTURNS stopped")
+
+    def _zero_gradient(self, u: np.ndarray | None) -> str:
+        """Why the gradient is zero at the standard point ``u`` of OpenTURNS."""
+        tail = ("a gradient-based search has no direction to follow there; sample the problem "
+                "('openturns-mcs', 'mcs', 'is'), or try the Cobyla solver or robustrel's 'form'")
+        if u is None or self.joint is None or len(u) != len(self.index):
+            return f"the limit state is flat where the search stood; {tail}"
+        x = self.full(np.array(self.joint.getInverseIsoProbabilisticTransformation()(u)))
+        start = self.base[self.index] if self.start is None else self.start
+        u0 = np.array(self.joint.getIsoProbabilisticTransformation()(start))
+        # OpenTURNS prints the point to 6 significant digits
+        if np.linalg.norm(u - u0) <= 1e-5 * max(1.0, float(np.linalg.norm(u0))):
+            where = "the mean" if self.start is None else "the starting point"
+            return (f"the gradient is zero at {where} (the limit state does not depend on the "
+                    f"random parameters there: it is constant around that point); {tail}")
+        ok, why = self.problem.is_physical(self.problem.space.to_standard(x))
+        if not ok[0]:
+            return (f"the search stepped outside the physical domain ({', '.join(why)}), where "
+                    "robustrel does not evaluate the limit state and counts the point as a "
+                    "failure with g = 0, so the gradient there is zero: the search of the scalar "
+                    "min_j g_j from the mean was drawn to the domain's boundary, not to a design "
+                    "point; give that parameter a truncated or lognormal marginal, or use "
+                    "robustrel's 'form'")
+        return (f"the limit state is flat around the point the search reached (|u| = "
+                f"{float(np.linalg.norm(u)):.3g}); {tail}")
+
+
+def _point(text: str) -> np.ndarray | None:
+    """The point in an OpenTURNS message (``... values=[0.1,-2]``), if there is one."""
+    found = re.findall(r"values=\[([^\]]*)\]", text)
+    if not found:
+        return None
+    try:
+        return np.array([float(v) for v in found[-1].split(",")])
+    except ValueError:
+        return None
+
+
+def fitted_block(fn: SystemFunction, clock: TimeBudget, block_size: int) -> tuple[int, int]:
+    """The block size that fits the clock, and the evaluations spent measuring the cost.
+
+    Without a time budget it is ``block_size``.  With one, the cost per point is that of the
+    calls so far (a FORM search) or of one timed evaluation at the mean, and a block is sized to
+    take at most a share of the time left: OpenTURNS checks the clock between blocks only.
+
+    Parameters
+    ----------
+    fn : SystemFunction
+        The limit state OpenTURNS samples.
+    clock : TimeBudget
+        The analysis' clock.
+    block_size : int
+        The largest block.
+    """
+    if clock.max_time_s is None:
+        return int(block_size), 0
+    cost, probe = fn.cost_per_point(), 0
+    if cost is None:  # one evaluation at the mean, outside the recorded values
+        t0 = time.perf_counter()
+        fn.problem.system_g_x(fn.full(fn.base[fn.index]))
+        cost, probe = time.perf_counter() - t0, 1
+    return clock.block_for(cost, int(block_size)), probe
+
+
+def simulate(algo: Any, fn: SystemFunction, what: str, block: int, clock: TimeBudget,
+              target_cov: float, max_samples: int) -> tuple[float, tuple[float, float], float,
+                                                            int, list[str]]:
+    """Run a ``ProbabilitySimulationAlgorithm``; return p, its 95 % interval, c.o.v., samples
+    and failed checks.
+
+    Parameters
+    ----------
+    algo : ot.ProbabilitySimulationAlgorithm
+        The algorithm.
+    fn : SystemFunction
+        The limit state it samples.
+    what : str
+        The algorithm, for messages.
+    block : int
+        Points per block.
+    clock : TimeBudget
+        The analysis' clock (OpenTURNS stops after the block in which it runs out).
+    target_cov : float
+        Target coefficient of variation.
+    max_samples : int
+        Budget of samples.
+    """
+    fn.finite = False  # sampling counts g = -inf as a failure like any other value
+    algo.setBlockSize(int(block))
+    algo.setMaximumCoefficientOfVariation(float(target_cov))
+    algo.setMaximumOuterSampling(max(1, math.ceil(max_samples / block)))
+    if clock.max_time_s is not None:  # checked by OpenTURNS after each block
+        algo.setMaximumTimeDuration(max(clock.remaining, 1e-6))
+    t0 = time.perf_counter()
+    fn.run(algo, what)
+    notes: list[str] = []
+    p, ci, cov = _estimate(algo.getResult(), notes)
+    n = int(algo.getResult().getOuterSampling()) * int(algo.getResult().getBlockSize())
+    clock.record(n, time.perf_counter() - t0)
+    messages = []
+    if not cov <= target_cov:
+        messages.append(
+            f"{clock.message(n)}: coefficient of variation {cov:.3g} > target {target_cov:g}"
+            if clock.out() and n < max_samples else
+            f"out of budget: coefficient of variation {cov:.3g} > target {target_cov:g} after "
+            f"{n} samples")
+    return p, ci, cov, n, messages + notes
+
+#: Levels whose thresholds do not fall after which subset sampling is stopped as stalled.
+STALLED_LEVELS = 3
+
+
+def run_subset(algo: Any, fn: SystemFunction, what: str,
+               clock: TimeBudget) -> tuple[float, tuple[float, float], float, int, list[str]]:
+    """Run ``SubsetSampling``, stopped when its levels stall or the clock runs out; return p,
+    its interval, c.o.v., samples and failed checks.
+
+    OpenTURNS adds levels for ever when the thresholds stop falling, and raises (losing its
+    result) when it is stopped; the levels done are read back from the algorithm.
+
+    Parameters
+    ----------
+    algo : ot.SubsetSampling
+        The algorithm, its blocks set.
+    fn : SystemFunction
+        The limit state it samples (recording its values).
+    what : str
+        The algorithm, for messages.
+    clock : TimeBudget
+        The analysis' clock.
+    """
+    fn.finite = False
+    stalled: list[float] = []
+    timed_out: list[bool] = []
+
+    def stop() -> bool:
+        t = list(algo.getThresholdPerStep())
+        if len(t) >= STALLED_LEVELS and t[-1] >= t[-STALLED_LEVELS]:
+            stalled.append(t[-1])
+        return bool(stalled)
+
+    def interrupted(exc: BaseException) -> bool:
+        timed_out.append(clock.max_time_s is not None and "TimeoutException" in str(exc))
+        return bool(stalled) or timed_out[-1]
+
+    algo.setStopCallback(stop)
+    if clock.max_time_s is not None:
+        algo.setMaximumTimeDuration(max(clock.remaining, 1e-6))
+    t0 = time.perf_counter()
+    with fn.guard(what, tolerated=interrupted):
+        algo.run()
+    n = fn.points
+    clock.record(n, time.perf_counter() - t0)
+    if not stalled and not any(timed_out):
+        notes: list[str] = []
+        p, ci, cov = _estimate(algo.getResult(), notes)
+        return p, ci, cov, n, notes
+    levels = list(map(float, algo.getProbabilityEstimatePerStep()))
+    thresholds = list(map(float, algo.getThresholdPerStep()))
+    if stalled:
+        return 0.0, (0.0, levels[-1]), math.inf, n, [
+            f"subset sampling stalled: the level threshold stayed at g = {stalled[0]:.6g} for "
+            f"{STALLED_LEVELS} levels ({n} samples) without nearing failure (g <= 0): the limit "
+            "state is constant or flat on the way; no failure was reached, and p is not "
+            f"estimated beyond P(g <= {stalled[0]:.6g}) ~ {levels[-1]:.3g}"]
+    clock.ran_out = True
+    if levels:
+        return levels[-1], (0.0, levels[-1]), math.inf, n, [
+            f"{clock.message(n)} after {len(levels)} level(s) of subset sampling: the estimate "
+            f"so far is P(g <= {thresholds[-1]:.4g}) = {levels[-1]:.3g}, an upper bound of p"]
+    g = np.concatenate(fn.values or [np.empty(0)])  # the first level: crude Monte Carlo
+    k = int(np.count_nonzero(g <= 0))
+    ci = clopper_pearson(k, max(len(g), 1))
+    return k / max(len(g), 1), ci, math.inf, n, [
+        f"{clock.message(n)} in the first level of subset sampling: the estimate so far is "
+        f"crude Monte Carlo, {k} failures in {len(g)} samples"]
