@@ -265,6 +265,13 @@ class LimitStateEvaluator:
         """What each component is."""
         return self.limit_state.component_labels
 
+    @property
+    def nested_components(self) -> tuple[int, ...]:
+        """The components that are the limit state's nested failure modes (see
+        :meth:`LimitState.nested_failure_modes`) carried as components of its own: for an RMS
+        limit state, the loop's modes.  None by default."""
+        return ()
+
     def evaluate(self, p: Batch) -> np.ndarray:
         """Component values (N, m): see :meth:`LimitState.evaluate`.
 
@@ -294,6 +301,34 @@ class LimitStateEvaluator:
             The batch.
         """
         return self.limit_state.gradient(p)
+
+    def evaluate_components(self, p: Batch, components: Sequence[int]) -> np.ndarray:
+        """The values (N, len(components)) of some components only; all are computed by
+        default, an evaluator whose components cost differently computes only those asked.
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        components : sequence of int
+            The components.
+        """
+        return self.evaluate(p)[:, list(components)]
+
+    def gradient_components(self, p: Batch, components: Sequence[int]
+                            ) -> tuple[np.ndarray, np.ndarray]:
+        """Values and exact derivatives of some components only (see
+        :meth:`evaluate_components`).
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        components : sequence of int
+            The components.
+        """
+        g, J = self.gradient(p)
+        return g[:, list(components)], J[:, list(components)]
 
     def untracked_gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
         """Untracked functions and their derivatives: see :meth:`LimitState.untracked_gradient`.

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -103,7 +103,7 @@ class RMSResponse(LoopLimitState):
 
     def evaluator(self, nominal: Mapping[str, float],
                   counter: EvaluationCounter) -> LimitStateEvaluator:
-        return _BalancedRMS(self, nominal)
+        return _RMSAndInstability(self, nominal, counter)
 
     def rms(self, p: Batch) -> np.ndarray:
         """RMS of the response (N,); inf where the loop is unstable.
@@ -217,6 +217,60 @@ class _BalancedRMS(LimitStateEvaluator):
             self._scaling = _balancing(A0) if np.all(np.isfinite(A0)) else None
             self._scaled = True
         return ls.gradient_blocks(p, lambda q: ls.gradient_balanced(q, self._scaling))
+
+
+class _RMSAndInstability(_BalancedRMS):
+    """An analysis' evaluator of an RMS limit state as the series system it is: the RMS
+    target, then every closed-loop mode of the loop's :class:`Stability` (its components, tracked
+    from the mean).
+
+    An unstable sample fails the RMS target already (its RMS is unbounded), so the failure set
+    is the RMS one: the system value is the RMS component's.  The instability components make
+    the design points of that set explicit, so that a design-point method integrates the
+    instability region with the RMS one and ``P(RMS > b) >= P(instability)`` holds by
+    construction, instead of relying on a search from the mean to find the region.
+    """
+
+    def __init__(self, limit_state: RMSResponse, nominal: Mapping[str, float],
+                 counter: EvaluationCounter) -> None:
+        super().__init__(limit_state, nominal)
+        self.modes = Stability(limit_state.loop).evaluator(nominal, counter)
+
+    @property
+    def component_labels(self) -> tuple[str, ...]:
+        return (*self.rms_limit_state.component_labels,
+                *(f"unstable {label}" for label in self.modes.component_labels))
+
+    @property
+    def nested_components(self) -> tuple[int, ...]:
+        return tuple(range(1, 1 + len(self.modes.component_labels)))
+
+    def evaluate(self, p: Batch) -> np.ndarray:
+        return np.hstack([self.rms_limit_state.evaluate(p), self.modes.evaluate(p)])
+
+    def evaluate_system(self, p: Batch) -> np.ndarray:
+        return self.rms_limit_state.evaluate(p)[:, 0]
+
+    def evaluate_components(self, p: Batch, components: Sequence[int]) -> np.ndarray:
+        if list(components) == [0]:  # the RMS target alone: no modes tracked
+            return self.rms_limit_state.evaluate(p)
+        return super().evaluate_components(p, components)
+
+    def gradient_components(self, p: Batch, components: Sequence[int]
+                            ) -> tuple[np.ndarray, np.ndarray]:
+        if list(components) == [0]:
+            return super().gradient(p)
+        return super().gradient_components(p, components)
+
+    def gradient(self, p: Batch) -> tuple[np.ndarray, np.ndarray]:
+        g, J = super().gradient(p)
+        g_m, J_m = self.modes.gradient(p)
+        return np.hstack([g, g_m]), np.concatenate([J, J_m], axis=1)
+
+    def describe(self, p: Batch, component: int) -> dict[str, Any]:
+        if component == 0:
+            return {}
+        return {"instability": True, **self.modes.describe(p, component - 1)}
 
 
 class RMSControl(RMSResponse):

@@ -42,6 +42,45 @@ def _wrapped(text: str, first: str, indent: int = 6) -> list[str]:
                          subsequent_indent=" " * indent)
 
 
+#: The stability table of each RMS table: the instability set of the same loops.
+_NESTED_IN = {"5": "4", "6": "4", "9": "8", "10": "8"}
+
+
+def _system_p(records: Sequence[Record], table: str, controller: str) -> float | None:
+    """The series-system probability of one cell: its ``system_p``, or a series row's p."""
+    for r in records:
+        if r.table == table and r.controller == controller and r.quantity == "p":
+            if "system_p" in r.extra:
+                return float(r.extra["system_p"])
+            if r.extra.get("design_point") == "series":
+                return float(r.computed)
+    return None
+
+
+def _nesting_lines(records: Sequence[Record], table: str) -> list[str]:
+    """``P(RMS > b) >= P(instability)`` for each controller of an RMS table: every unstable
+    sample exceeds any RMS target, so a break is an error of ours, whatever the paper says."""
+    inner = _NESTED_IN.get(table)
+    if inner is None:
+        return []
+    parts, broken = [], []
+    for c in dict.fromkeys(r.controller for r in records if r.table == table):
+        outer_p, inner_p = _system_p(records, table, c), _system_p(records, inner, c)
+        if outer_p is None or inner_p is None:
+            continue
+        holds = outer_p >= inner_p
+        parts.append(f"{c}: {_fmt(outer_p)} {'>=' if holds else '<'} {_fmt(inner_p)}")
+        if not holds:
+            broken.append(c)
+    if not parts:
+        return []
+    verdict = ("holds" if not broken else
+               f"BROKEN for {', '.join(broken)}: an error of ours (every unstable sample "
+               "exceeds any RMS target), not the paper's")
+    return _wrapped(f"Nesting, P(this table) >= P(instability, Table {inner}), series "
+                    f"systems: {'; '.join(parts)}: {verdict}", "  ", 4)
+
+
 def format_records(records: Sequence[Record]) -> str:
     """Plain-text tables: one block per published table.
 
@@ -68,9 +107,10 @@ def format_records(records: Sequence[Record]) -> str:
                          f"{_fmt(r.computed):>11} {difference(r):>9}  {ev:>11}{mark}")
         if table in ("9", "10"):
             betas = [r for r in records if r.table == table and r.quantity == "beta"]
-            lines.append("  Series system over every design point found: " + "; ".join(
+            lines.append("  Series system over every design point found (the full RMS "
+                         "probability beside the single point's above): " + "; ".join(
                 f"{r.controller}: {r.extra['n_design_points']} points, beta "
-                f"{r.extra['system_beta']:.4g}" for r in betas))
+                f"{r.extra['system_beta']:.4g}, p {_fmt(r.extra['system_p'])}" for r in betas))
             lines.append("  Nominal-RMS change that would give the paper's beta (first order): "
                          + "; ".join(f"{r.controller}: "
                                      f"{r.extra['rms_change_for_paper_beta_percent']:+.1f} %"
@@ -98,6 +138,7 @@ def format_records(records: Sequence[Record]) -> str:
                          + "; ".join(f"{r.controller}: {r.extra['n_design_points']} points, "
                                      f"beta {r.extra['system_beta']:.4g}, "
                                      f"p {_fmt(r.extra['system_p'])}" for r in multi))
+        lines += _nesting_lines(records, table)
         if formula_rows:
             lines.append("  SORM formulas (probability): " + "; ".join(
                 f"{r.controller}: " + ", ".join(

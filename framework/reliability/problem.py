@@ -138,6 +138,12 @@ class ReliabilityProblem:
         """Labels of the components."""
         return self.evaluator.component_labels
 
+    @property
+    def nested_components(self) -> tuple[int, ...]:
+        """The components that are nested failure modes of the others (an RMS limit state's
+        instability components): their failure sets lie inside the rest's."""
+        return self.evaluator.nested_components
+
     # ------------------------------------------------------------------ evaluation
     def g_x(self, x: Any) -> np.ndarray:
         """Component values (N, n_components) at physical points (N, n_parameters).
@@ -149,7 +155,7 @@ class ReliabilityProblem:
         """
         return self._call(self.evaluator.evaluate, x)
 
-    def _call(self, fn: Any, x: Any) -> np.ndarray:
+    def _call(self, fn: Any, x: Any, width: int | None = None) -> np.ndarray:
         """``fn`` at the physical points among ``x`` (counted); 0 (failure) at the others."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
         p = self.space.as_mapping(x)
@@ -166,7 +172,8 @@ class ReliabilityProblem:
             out[ok] = part
             self.counter.add(inside)
         else:
-            m = None if fn == self.evaluator.evaluate_system else self.n_components
+            m = (None if fn == self.evaluator.evaluate_system
+                 else self.n_components if width is None else width)
             out = np.zeros(len(x) if m is None else (len(x), m))
         return out
 
@@ -199,15 +206,22 @@ class ReliabilityProblem:
             raise ModelError(f"limit state {self.limit_state.name!r} produced NaN")
         return arr
 
-    def g_u(self, u: Any) -> np.ndarray:
+    def g_u(self, u: Any, *, components: Any = None) -> np.ndarray:
         """Component values (N, n_components) at standard normal points (N, n_random).
 
         Parameters
         ----------
         u : array_like, shape (N, n_random)
             Standard normal points.
+        components : sequence of int, optional
+            Only these components (N, len(components)); all by default.
         """
-        return self.g_x(self.space.to_physical(u))
+        x = self.space.to_physical(u)
+        if components is None:
+            return self.g_x(x)
+        comps = [int(c) for c in components]
+        return self._call(lambda p: self.evaluator.evaluate_components(p, comps), x,
+                          width=len(comps))
 
     def system_g_x(self, x: Any) -> np.ndarray:
         """Series-system value ``min_j g_j`` (N,) at physical points (N, n_parameters).
@@ -294,12 +308,16 @@ class ReliabilityProblem:
         """
         u = np.asarray(u, dtype=float)
         one = u.ndim == 1
-        if self.has_exact_gradient:
+        if self.has_exact_gradient and components is not None:
+            comps = [int(c) for c in np.atleast_1d(components)]
+            g, J = self._gradient_call(
+                lambda p: self.evaluator.gradient_components(p, comps), u)
+        elif self.has_exact_gradient:
             g, J = self._gradient_call(self.evaluator.gradient, u)
         else:
             g, J = self._differences(np.atleast_2d(u), step)
-        if components is not None:
-            g, J = g[:, components], J[:, components]
+            if components is not None:
+                g, J = g[:, components], J[:, components]
         return (g[0], J[0]) if one else (g, J)
 
     def _differences(self, u: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -309,7 +327,9 @@ class ReliabilityProblem:
         E = step * np.eye(q)
         pts = np.concatenate([u[:, None, :], u[:, None, :] + E, u[:, None, :] - E], axis=1)
         G = self.g_u(pts.reshape(n * (2 * q + 1), q)).reshape(n, 2 * q + 1, -1)
-        J = (G[:, 1:q + 1] - G[:, q + 1:]).transpose(0, 2, 1) / (2 * step)
+        Gp, Gm = G[:, 1:q + 1], G[:, q + 1:]
+        with np.errstate(invalid="ignore"):  # (equal infinities: no slope, not NaN)
+            J = np.where(Gp == Gm, 0.0, Gp - Gm).transpose(0, 2, 1) / (2 * step)
         return G[:, 0], J
 
     def describe(self, u: Any, component: int) -> dict[str, Any]:

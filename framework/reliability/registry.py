@@ -114,8 +114,10 @@ def register_plugin(plugin: Any, name: str | None = None) -> None:
     if _MANAGER.is_registered(plugin):
         raise ModelError(f"plugin {label!r} is already registered (as "
                          f"{_MANAGER.get_name(plugin)!r}); register each plugin object once")
-    if name is not None and _MANAGER.has_plugin(name):
-        raise ModelError(f"a plugin named {name!r} is already registered; give another name")
+    taken = name if name is not None else _MANAGER.get_canonical_name(plugin)
+    if _MANAGER.has_plugin(taken):
+        raise ModelError(f"a plugin named {taken!r} is already registered; give this one "
+                         "another name (register_plugin(plugin, name=...))")
     try:
         _MANAGER.register(plugin, name=name)
     except Exception as exc:  # invalid hook implementations, say

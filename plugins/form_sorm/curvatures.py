@@ -89,8 +89,8 @@ def hessian(problem: ReliabilityProblem, u: np.ndarray, component: int, grad: np
     q, h = len(u), step
     E = np.eye(q) * h
     if problem.has_exact_gradient:
-        _, J = problem.gradient_u(u + E)
-        H = (J[:, component, :] - grad[None, :]).T / h
+        _, J = problem.gradient_u(u + E, components=[component])
+        H = (J[:, 0, :] - grad[None, :]).T / h
         return 0.5 * (H + H.T)
     pairs = [(i, j) for i in range(q) for j in range(i + 1, q)]
     pts = [u, *(u + E), *(u - E)]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -68,8 +69,48 @@ def _nested_search(search: SearchOptions) -> InnerSearch:
     return run
 
 
+def nested_design_points(ctx: SearchContext, search: SearchOptions,
+                         strategy: StrategyOptions) -> list[tuple[int, Search]]:
+    """The design points of the components that are nested failure modes (an RMS limit
+    state's instability components), searched as the nested limit state's own analysis would
+    (its strategies, from its mean, without a bound: a bound from this problem's points
+    abandons the searches whose road to an unstable mode starts away from it).
+
+    A component search from the mean alone can miss them (the road to an unstable mode rarely
+    runs straight from the mean); found here, they enter the series system, so that the answer
+    holds the nested failure set's probability by construction.
+
+    Parameters
+    ----------
+    ctx : SearchContext
+        The search of the whole problem, after its component searches.
+    search : SearchOptions
+        Tolerances and budgets of each search.
+    strategy : StrategyOptions
+        The strategies' options.
+
+    Returns
+    -------
+    list of (component, Search)
+        The converged points, with the components' indices in the whole problem.
+    """
+    nested = ctx.problem.nested_components
+    inner = ctx.problem.nested()
+    if inner is None or inner.n_components != len(nested):
+        return []
+    found = search_design_points(inner, search, replace(strategy, use_nested=False),
+                                 show_progress=False).found
+    kept = [(nested[j], s) for j, s in found if s.converged and s.beta > 0]
+    if kept:
+        ctx.log.note(f"searched the {len(nested)} nested failure modes "
+                     f"({inner.limit_state.name}) as that limit state's analysis: beta = "
+                     + ", ".join(f"{s.beta:.4g}" for _, s in kept))
+    return kept
+
+
 def search_design_points(problem: ReliabilityProblem, search: SearchOptions,
-                         strategy: StrategyOptions, *, best: float = np.inf) -> SearchContext:
+                         strategy: StrategyOptions, *, best: float = np.inf,
+                         show_progress: bool = True) -> SearchContext:
     """Search every design point of ``problem`` that matters.
 
     Parameters
@@ -82,6 +123,9 @@ def search_design_points(problem: ReliabilityProblem, search: SearchOptions,
         Which strategies run, and their options.
     best : float
         A bound on the best index known already (a nested search's caller has one).
+    show_progress : bool
+        Whether a search without a bound shows its progress bar (not when it runs inside
+        another search's).
 
     Returns
     -------
@@ -89,7 +133,7 @@ def search_design_points(problem: ReliabilityProblem, search: SearchOptions,
         With every search kept (``found``) and the log of what was done.
     """
     # a bar for the outer search only (a nested search runs inside one of its steps)
-    bars = (progress(BAR_STEPS, "FORM", unit="strategy") if np.isinf(best)
+    bars = (progress(BAR_STEPS, "FORM", unit="strategy") if np.isinf(best) and show_progress
             else contextlib.nullcontext(_NoBar()))
     with bars as bar:
         def step(name: str) -> None:
@@ -99,6 +143,9 @@ def search_design_points(problem: ReliabilityProblem, search: SearchOptions,
         ctx = SearchContext.at_mean(problem, search, strategy)
         bar.describe("FORM: component searches")
         component_searches(ctx, best=best)
+        if problem.nested_components and np.isinf(best):
+            bar.describe("FORM: the nested failure modes' design points")
+            ctx.found += nested_design_points(ctx, search, strategy)
         step("several points of one function")
         ctx.found += multiple_design_points(ctx)
         step("saddle restarts")

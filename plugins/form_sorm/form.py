@@ -9,7 +9,7 @@ Coincident points are merged and the rest combined as a series system.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -27,7 +27,7 @@ from robustrel.plugin import (
     standard_normal,
 )
 
-from .curvatures import curvatures
+from .curvatures import curvatures, hessian
 from .design_point_search import search_design_points
 from .ihlrf import Search, SearchOptions, find_design_point
 from .multiple_design_points import MODES
@@ -286,21 +286,50 @@ class FORMBackend(Backend):
             approximations=approximations or {},
             messages=tuple(messages), diagnostics=diag)
 
-    def _no_answer(self, method: str, outcome: FORMOutcome) -> None:
+    def _with_hessians(self, problem: ReliabilityProblem, outcome: FORMOutcome) -> FORMOutcome:
+        """The outcome with a Hessian at every design point within the window of the nearest
+        (the saddle check's where it took one, second differences elsewhere, as SORM's), so
+        that the curvature estimate covers every component of a series system (up to
+        :data:`CURVATURE_DIMENSIONS` random variables)."""
+        if problem.n_random > CURVATURE_DIMENSIONS:
+            return outcome
+        best = outcome.points[0].design_point.beta
+        points = tuple(
+            fp if (fp.hessian is not None or not 0 < fp.design_point.beta <= best + self.window)
+            else replace(fp, hessian=hessian(problem, fp.design_point.u, fp.design_point.component,
+                                             fp.gradient, self.hessian_step))
+            for fp in outcome.points)
+        return replace(outcome, points=points)
+
+    def _no_answer(self, method: str, outcome: FORMOutcome,
+                   problem: ReliabilityProblem) -> None:
         res = ReliabilityResult(method=method, backend=self.name, status="failed",
                                 failure_probability=float("nan"), beta=float("nan"),
                                 messages=tuple(outcome.messages), diagnostics=outcome.diagnostics)
-        raise AnalysisError("no design point was found: " + "; ".join(outcome.messages),
+        g0 = outcome.diagnostics.get("g_mean") or []
+        hint = ""
+        if g0 and min(g0) <= 0:
+            hint = (f"; the system already fails at the mean (g = {min(g0):.4g}) and no "
+                    "limit-state surface was found around it, so the failure set may hold "
+                    "most of the space: a design-point method cannot answer that, use a "
+                    "crude Monte Carlo ('mcs')")
+        raise AnalysisError("no design point was found: " + "; ".join(outcome.messages) + hint,
                             result=res)
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         outcome = self.form(problem)
         if not outcome.points:
-            self._no_answer(self.method, outcome)
+            self._no_answer(self.method, outcome, problem)
         points = outcome.design_points
         messages, diag = list(outcome.messages), dict(outcome.diagnostics)
-        estimate = curvature_estimate(outcome, self.window)
+        estimate = curvature_estimate(self._with_hessians(problem, outcome), self.window)
         diag["curvature_estimate"] = estimate
+        for one in estimate.get("per_point", ()):
+            if abs(one["change"]) > CURVATURE_CHANGE:
+                messages.append(
+                    f"component {one['component']} ({one['label']}): curvature would change "
+                    f"its first-order probability by {one['change']:+.0%} at its design point "
+                    f"(beta = {one['beta']:.4g}, Breitung's formula): use SORM (method='sorm')")
         change = estimate.get("change")
         if change is not None and abs(change) > CURVATURE_CHANGE:
             messages.append(
@@ -315,6 +344,12 @@ class FORMBackend(Backend):
 #: Most design points combined in a series system (its multinormal integral grows steeply
 #: with their number; more than this many describe a surface FORM cannot represent).
 MAX_SERIES_POINTS = 12
+
+#: Most random variables for which FORM takes a Hessian at every design point to estimate
+#: the effect of curvature (q gradients a point with an exact gradient, ~2 q^2 values without):
+#: beyond it that costs more than the searches themselves, and only the points whose saddle
+#: check took a Hessian are estimated.
+CURVATURE_DIMENSIONS = 50
 
 #: Relative change of the answer by curvature above which FORM recommends SORM.
 CURVATURE_CHANGE = 0.10
@@ -341,11 +376,12 @@ def curvature_estimate(outcome: FORMOutcome, window: float) -> dict[str, Any]:
     -------
     dict
         ``change`` (relative, None when no point has a Hessian), ``points`` (how many had one),
-        ``undefined`` (why Breitung's formula does not apply, if it does not).
+        ``undefined`` (why Breitung's formula does not apply, if it does not), ``per_point``
+        (each point's own relative change: component, label, beta, change).
     """
     pts = outcome.points
     best = pts[0].design_point.beta
-    betas, used = [], 0
+    betas, used, per_point = [], 0, []
     for p in pts:
         dp = p.design_point
         if p.hessian is None or dp.beta <= 0 or dp.beta > best + window:
@@ -364,6 +400,8 @@ def curvature_estimate(outcome: FORMOutcome, window: float) -> dict[str, Any]:
                                  f"component {dp.component} (beta = {dp.beta:.4g}, smallest "
                                  f"1 + beta kappa = {float(f.min()):.3g})"}
         betas.append(float(-special.ndtri_exp(log_p)))
+        per_point.append({"component": dp.component, "label": dp.label, "beta": dp.beta,
+                          "change": float(np.expm1(log_p - standard_normal.logsf(dp.beta)))})
         used += 1
     if not used:
         return {"change": None, "points": 0}
@@ -371,7 +409,8 @@ def curvature_estimate(outcome: FORMOutcome, window: float) -> dict[str, Any]:
     form = series_system([p.design_point.beta for p in pts], alphas)
     sorm = series_system(betas, alphas)
     change = float(np.expm1(sorm.log_probability - form.log_probability))
-    return {"change": change, "points": used, "breitung_probability": sorm.probability}
+    return {"change": change, "points": used, "breitung_probability": sorm.probability,
+            "per_point": per_point}
 
 
 def _search_failing_at_mean(ctx: SearchContext) -> None:

@@ -140,7 +140,7 @@ class _Component:
         """Value at ``u``, with the gradient where it comes free."""
         if self.exact:
             return self.gradient(u)
-        return float(self.problem.g_u(u[None, :])[0, self.component]), None
+        return float(self.problem.g_u(u[None, :], components=[self.component])[0, 0]), None
 
 
 @dataclass

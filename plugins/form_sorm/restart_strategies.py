@@ -362,7 +362,9 @@ def nested_probes(ctx: SearchContext, search: InnerSearch) -> list[tuple[int, Se
     if inner is None or ctx.g0.min() <= 0:
         return []
     best = ctx.best_beta()
-    known = [s.u / s.beta for _, s in ctx.found if s.converged and s.beta > 0]
+    nested = set(problem.nested_components)  # (their points lie beyond this surface)
+    known = [s.u / s.beta for j, s in ctx.found if s.converged and s.beta > 0
+             and j not in nested]
     extra: list[tuple[int, Search]] = []
     report: list[dict] = []
     for up in _nested_probe_points(ctx, inner, best, search):
@@ -373,6 +375,7 @@ def nested_probes(ctx: SearchContext, search: InnerSearch) -> list[tuple[int, Se
                            "within 30 degrees of a design point found"})
             continue
         gp = problem.g_u(up[None, :])[0]
+        gp[list(nested)] = np.inf  # the crossing sought is this limit state's own surface
         j = int(gp.argmin())
         if gp[j] > 0:
             continue

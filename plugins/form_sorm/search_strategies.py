@@ -264,7 +264,8 @@ def component_searches(ctx: SearchContext, *, best: float = np.inf) -> None:
     """
     problem, strategy = ctx.problem, ctx.strategy
     start, lin = starting_points(ctx)
-    order = sorted(lin, key=lambda j: abs(lin[j]))
+    nested = set(problem.nested_components)  # (searched as their own limit state's)
+    order = sorted((j for j in lin if j not in nested), key=lambda j: abs(lin[j]))
     if strategy.max_components is not None:
         order = order[: strategy.max_components]
     if (strategy.pilot and len(order) > 1 and not np.isfinite(best)

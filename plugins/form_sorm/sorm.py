@@ -65,7 +65,7 @@ class SORMBackend(FORMBackend):
         self._check_formula()  # again: the option may have been changed since construction
         outcome = self.form(problem)
         if not outcome.points:
-            self._no_answer(self.method, outcome)
+            self._no_answer(self.method, outcome, problem)
         messages = list(outcome.messages)
         points = outcome.design_points
         status = self.status(points)
