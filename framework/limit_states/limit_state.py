@@ -430,5 +430,28 @@ class FunctionLimitState(LimitState):
                 f"expected ({n},) or ({n}, {self.n_components})"
             )
         if np.isnan(out).any():
-            raise ModelError(f"limit-state function {self.name!r} returned NaN")
+            raise ModelError(f"limit-state function {self.name!r} returned NaN"
+                             f"{where_nan(out, args)}: it is undefined there, which is neither "
+                             "a failure nor a safe point; restrict the parameters' domains (a "
+                             "truncated or lognormal marginal) or define it on the whole space")
         return out
+
+
+def where_nan(values: np.ndarray, p: Batch) -> str:
+    """`` at k of n points, the first at name = value, ...`` for the rows of ``values`` that
+    hold a NaN: where a limit state is undefined, in words.
+
+    Parameters
+    ----------
+    values : (N, ...) array
+        The values, with a NaN somewhere.
+    p : mapping name -> (N,) array
+        The points.
+    """
+    rows = np.isnan(values.reshape(len(values), -1)).any(axis=1)
+    if not rows.any():
+        return ""
+    first = int(np.flatnonzero(rows)[0])
+    at = ", ".join(f"{k} = {float(np.asarray(v).ravel()[first]):.6g}"
+                   for k, v in list(p.items())[:8])
+    return f" at {int(rows.sum())} of {len(rows)} points, the first at {at}"

@@ -26,7 +26,12 @@ from typing import Any, ClassVar
 import numpy as np
 
 from robustrel.errors import ModelError, RobustrelError
-from robustrel.limit_states.limit_state import EvaluationCounter, LimitState, LimitStateEvaluator
+from robustrel.limit_states.limit_state import (
+    EvaluationCounter,
+    LimitState,
+    LimitStateEvaluator,
+    where_nan,
+)
 from robustrel.uncertainty.domains import probability_outside
 from robustrel.uncertainty.parameter_space import ParameterSpace
 
@@ -161,13 +166,14 @@ class ReliabilityProblem:
         p = self.space.as_mapping(x)
         ok, _ = self.limit_state.physical(p)
         if ok.all():
-            out = self._checked(self._guarded(fn, p))
+            out = self._checked(self._guarded(fn, p), p)
             self.counter.add(x.shape[0])
             return out
         inside = int(ok.sum())
         out = None
         if inside:
-            part = self._checked(self._guarded(fn, self.space.as_mapping(x[ok])))
+            p_in = self.space.as_mapping(x[ok])
+            part = self._checked(self._guarded(fn, p_in), p_in)
             out = np.zeros((len(x), *part.shape[1:]))
             out[ok] = part
             self.counter.add(inside)
@@ -194,7 +200,7 @@ class ReliabilityProblem:
                 f"{hint}; evaluated at {len(next(iter(p.values())))} point(s), the first "
                 f"{first}") from exc
 
-    def _checked(self, values: Any) -> np.ndarray:
+    def _checked(self, values: Any, p: Any = None) -> np.ndarray:
         """Real, non-NaN values of the limit state, or a ModelError naming it."""
         arr = np.asarray(values)
         if np.iscomplexobj(arr):
@@ -203,7 +209,12 @@ class ReliabilityProblem:
                              "computes)")
         arr = np.asarray(arr, dtype=float)
         if np.isnan(arr).any():
-            raise ModelError(f"limit state {self.limit_state.name!r} produced NaN")
+            where = where_nan(arr, p) if p is not None else ""
+            raise ModelError(f"limit state {self.limit_state.name!r} produced NaN{where}: it "
+                             "is undefined there, which is "
+                             "neither a failure nor a safe point; restrict the parameters' "
+                             "domains (a truncated or lognormal marginal) or define the limit "
+                             "state on the whole space")
         return arr
 
     def g_u(self, u: Any, *, components: Any = None) -> np.ndarray:
@@ -253,10 +264,13 @@ class ReliabilityProblem:
         derivatives mapped to u-space."""
         u = np.atleast_2d(np.asarray(u, dtype=float))
         x = self.space.to_physical(u)
-        g, G = self._guarded(fn, self.space.as_mapping(x))
+        p = self.space.as_mapping(x)
+        g, G = self._guarded(fn, p)
         self.counter.add(len(u))
-        if np.isnan(g).any() or np.isnan(G).any():
-            raise ModelError(f"limit state {self.limit_state.name!r} produced NaN")
+        g = self._checked(g, p)
+        if np.isnan(G).any():
+            raise ModelError(f"the gradient of limit state {self.limit_state.name!r} is NaN"
+                             f"{where_nan(np.asarray(G), p)}")
         return g, self._to_u(np.asarray(G, dtype=float), u, x)
 
     @property
