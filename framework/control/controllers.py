@@ -16,6 +16,7 @@ import numpy as np
 
 from robustrel.arrays.real_numbers import real_array
 from robustrel.errors import ModelError
+from robustrel.uncertainty.names import check_name
 
 __all__ = ["Controller", "ControllerRealization", "LTIController", "StaticGain"]
 
@@ -45,6 +46,8 @@ def _check_sensors(sensors: Sequence[str]) -> tuple[str, ...]:
                          f"('x', 'v'), got {sensors!r}") from None
     if not sensors or not all(isinstance(s, str) for s in sensors):
         raise ModelError(f"sensors must be a non-empty sequence of response names, got {sensors!r}")
+    for s in sensors:
+        check_name(s, "sensor (a response name)", identifier=False)
     return sensors
 
 

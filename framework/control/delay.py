@@ -19,8 +19,9 @@ import control
 import numpy as np
 
 from robustrel.errors import ModelError
+from robustrel.uncertainty.names import check_distinct, name_problem
 
-__all__ = ["Delay", "DelayBatch"]
+__all__ = ["MAX_PADE_ORDER", "Delay", "DelayBatch"]
 
 
 class DelayBatch(NamedTuple):
@@ -32,12 +33,21 @@ class DelayBatch(NamedTuple):
     D: np.ndarray  # (r, r)
 
 
+#: The highest Pade order: the highest whose realisation (``control.pade`` then
+#: ``control.tf2ss``) keeps every pole in the left half plane with an eigenvalue condition number
+#: below 1e6 (poles to 1e-10, relative) for delays from 1e-4 s to 10 s; order 13 passes 5e6, by
+#: order 20 the poles are wrong in the sixth digit and by order 80 some are in the right half
+#: plane (measured in tests/test_structures_hostile.py).
+MAX_PADE_ORDER = 12
+
+
 def _name(value: object) -> str:
-    if not isinstance(value, str) or not value.isidentifier():
-        raise ModelError(f"the delay's parameter must be the name of a parameter (a Python "
-                         f"identifier such as 'tau'), got {value!r}; the delay's value "
-                         "belongs in the ParameterSpace")
-    return value
+    problem = name_problem(value, "the delay's parameter")
+    if problem is not None:
+        raise ModelError(f"{problem}; the delay's parameter must be the name of a parameter "
+                         "(a Python identifier such as 'tau'), the delay's value belongs in the "
+                         "ParameterSpace")
+    return value  # type: ignore[return-value]
 
 
 class Delay:
@@ -49,7 +59,8 @@ class Delay:
         Name of the delay parameter (seconds) in the ParameterSpace, shared by every actuator
         channel, or one name per channel (in the order of the actuators).
     order : int
-        Pade order p >= 1 (the paper uses 3); numerator and denominator both of degree p.
+        Pade order p, 1 to :data:`MAX_PADE_ORDER` (the paper uses 3); numerator and
+        denominator both of degree p.
     """
 
     def __init__(self, parameter: str | Sequence[str] = "tau", *, order: int = 3) -> None:
@@ -58,12 +69,19 @@ class Delay:
         if not names:
             raise ModelError("a Delay needs a parameter name, or one per actuator channel")
         self.parameters = tuple(_name(v) for v in names)
+        check_distinct(dict.fromkeys(self.parameters), "delay parameter")
         whole = (isinstance(order, numbers.Real) and not isinstance(order, bool)
                  and math.isfinite(order) and int(order) == order)
         if not whole or order < 1:
             raise ModelError(
                 f"Pade order must be an integer >= 1, got {order!r}; the paper uses order=3"
             )
+        if order > MAX_PADE_ORDER:
+            raise ModelError(
+                f"Pade order {order!r} is above {MAX_PADE_ORDER}, the highest whose realisation "
+                "has well-conditioned poles in the left half plane (higher ones are realised "
+                "with wrong, eventually unstable, poles); use an order of 1 to "
+                f"{MAX_PADE_ORDER} (the paper uses 3)")
         self.order = int(order)
         num, den = control.pade(1.0, self.order)
         unit = control.tf2ss(num, den)

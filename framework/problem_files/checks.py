@@ -15,7 +15,9 @@ from typing import Any
 
 from robustrel.errors import ModelError
 from robustrel.problem_files.expressions import Expression, parse_expression
+from robustrel.problem_files.matrices import affine_form
 from robustrel.problem_files.text import Issue, KeyLines, Path, format_path
+from robustrel.uncertainty.names import clashes, name_problem
 
 __all__ = ["Checker", "Entry", "hint"]
 
@@ -26,6 +28,14 @@ Entry = float | Expression
 def _kind(value: Any) -> str:
     return {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
             list: "an array", dict: "a table"}.get(type(value), type(value).__name__)
+
+
+def _unreadable(word: str) -> str:
+    """``"<what is wrong with it>; "`` for a name that does not read as what it is (a
+    compatibility character, a control character), or ``""``."""
+    problem = (name_problem(word, "the name", identifier=False) if isinstance(word, str)
+               and word else None)
+    return "" if problem is None else f"{problem}; "
 
 
 def hint(word: str, known: Iterable[str]) -> str:
@@ -93,8 +103,8 @@ class Checker:
         for key in value:
             if key not in allowed:
                 where = f"the keys of {format_path(path)}" if path else "the top-level keys"
-                self.error((*path, key), f"unknown key {key!r}; {hint(key, allowed)}{where} "
-                                         f"are {', '.join(allowed)}")
+                self.error((*path, key), f"unknown key {key!r}; {_unreadable(key)}"
+                                         f"{hint(key, allowed)}{where} are {', '.join(allowed)}")
         for key in required:
             if key not in value:
                 self.error((*path, key), f"missing key {key!r} in {format_path(path)}")
@@ -187,10 +197,48 @@ class Checker:
             return None
         if value not in known:
             shown = ", ".join(sorted(known)) or "none"
-            self.error(path, f"unknown {what} {value!r}; {hint(value, known)}the {what}s "
-                             f"are {shown}")
+            self.error(path, f"unknown {what} {value!r}; {_unreadable(value)}"
+                             f"{hint(value, known)}the {what}s are {shown}")
             return None
         return value
+
+    def label(self, value: str, path: Path, *, what: str, identifier: bool = False) -> bool:
+        """Whether ``value``, a name the file gives (a key), reads as what it is (see
+        :func:`robustrel.uncertainty.names.name_problem`); an error at ``path`` when not.
+
+        Parameters
+        ----------
+        value : str
+            The name.
+        path : tuple of str or int
+            Its key path.
+        what : str
+            What it names, for messages (``"controller name"``).
+        identifier : bool
+            Whether it must be a Python identifier.
+        """
+        problem = name_problem(value, what, identifier=identifier)
+        if problem is not None:
+            self.error(path, problem)
+        return problem is None
+
+    def distinct(self, names: Iterable[str], path: Path, *, what: str) -> bool:
+        """Whether no two of ``names`` (the keys of the table at ``path``) fold to one; an error
+        at the later of each pair that does.
+
+        Parameters
+        ----------
+        names : iterable of str
+            The names, in the file's order.
+        path : tuple of str or int
+            The table's key path.
+        what : str
+            What they name, for messages.
+        """
+        found = clashes(names, what)
+        for _, later, message in found:
+            self.error((*path, later), message)
+        return not found
 
     def names(self, value: Any, path: Path, known: Collection[str], *, what: str,
               one: bool = True) -> tuple[str, ...] | None:
@@ -243,10 +291,16 @@ class Checker:
                              f"string), got {_kind(value)}")
             return None
         try:
-            return parse_expression(value, parameters)
+            expr = parse_expression(value, parameters)
         except ModelError as exc:
             self.error(path, str(exc))
             return None
+        form = affine_form(expr)
+        if form is not None and not all(math.isfinite(v) for v in (form[0], *form[1].values())):
+            self.error(path, f"expression {value!r} is not a finite number (its constant part or "
+                             "a coefficient is NaN or infinite): write a finite one")
+            return None
+        return expr
 
     def matrix(self, value: Any, path: Path, parameters: Collection[str], *,
                rows: int | None = None, columns: int | None = None,
@@ -268,21 +322,28 @@ class Checker:
         """
         if not isinstance(value, list) or not value or not all(isinstance(r, list)
                                                                 for r in value):
+            got = "an empty array" if value == [] else _kind(value)
             self.error(path, f"must be {what}: an array of rows, each an array of entries "
-                             f"(e.g. [[1.0, 0.0], [0.0, 1.0]]), got {_kind(value)}")
+                             f"(e.g. [[1.0, 0.0], [0.0, 1.0]]), got {got}")
             return None
         before = self.count()
         width = len(value[0])
+        want = (f"({rows if rows is not None else 'any'}, "
+                f"{columns if columns is not None else 'any'})")
+        if all(not r for r in value):
+            shape = f", of shape {want}" if rows is not None or columns is not None else ""
+            self.error(path, f"is empty ({len(value)} row{'s' if len(value) != 1 else ''} of no "
+                             f"entries): give {what}, at least one row and one column{shape}")
+            return None
         for i, row in enumerate(value):
             if len(row) != width or not row:
                 self.error((*path, i), f"row {i} has {len(row)} entries but row 0 has "
                                         f"{width}; every row of {what} has the same length")
         if (rows is not None and len(value) != rows) or (columns is not None
                                                           and width != columns):
-            want = f"({rows if rows is not None else 'any'}, " \
-                   f"{columns if columns is not None else 'any'})"
             self.error(path, f"has shape ({len(value)}, {width}) but must be {want} ({what})")
-        out = [[self.expression(v, (*path, i, j), parameters) for j, v in enumerate(row)]
+        out = [[v if type(v) is float and math.isfinite(v)  # (the common case, at once)
+                else self.expression(v, (*path, i, j), parameters) for j, v in enumerate(row)]
                for i, row in enumerate(value)]
         if self.count() > before:
             return None
@@ -306,7 +367,8 @@ class Checker:
             What it is, for messages.
         """
         if not isinstance(value, list) or not value:
-            self.error(path, f"must be {what}, got {_kind(value)}")
+            got = "an empty array" if value == [] else _kind(value)
+            self.error(path, f"must be {what}, got {got}")
             return None
         if length is not None and len(value) != length:
             self.error(path, f"has {len(value)} entries but must have {length} ({what})")

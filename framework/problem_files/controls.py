@@ -148,13 +148,20 @@ def _check_controller(ck: Checker, name: str, value: Any, path: Path,
         if not isinstance(s, list) or not s or not all(isinstance(v, str) for v in s):
             ck.error((*path, "sensors"), "must be an array of response names, e.g. [\"x\", "
                                           "\"v\"] or [\"a1\", \"a2\", \"a3\"]")
+            s = None
+        elif not all([ck.label(v, (*path, "sensors", i), what="sensor")
+                      for i, v in enumerate(s)]):
+            s = None
         values["sensors"] = tuple(s) if isinstance(s, list) else None
     if "feedback" in t:
         values["feedback"] = ck.string(t["feedback"], (*path, "feedback"),
                                        choices=("negative", "positive"), what="feedback sign")
     if kind == "static_gain":
+        sensors = values.get("sensors")
         values["gain"] = _numbers(ck, t["gain"], (*path, "gain"),
-                                  "the gain: one row per actuator, one column per sensor")
+                                  "the gain: one row per actuator, one column per sensor"
+                                  + (f", shape (actuators, {len(sensors)}) for the sensors "
+                                     f"{', '.join(sensors)}" if sensors else ""))
     elif kind == "transfer_function":
         values.update(_polynomials(ck, t, path) or {})
     elif kind == "state_space":
@@ -185,11 +192,14 @@ def check_controllers(ck: Checker, value: Any, parameters: Collection[str]
                        "or \"lqg\")")
         return None
     out = {}
+    ok = ck.distinct(value, path, what="controller name")
     for name, v in value.items():
+        if not ck.label(name, (*path, name), what="controller name"):
+            continue
         rec = _check_controller(ck, name, v, (*path, name), parameters)
         if rec is not None:
             out[name] = rec
-    return out if len(out) == len(value) else None
+    return out if len(out) == len(value) and ok else None
 
 
 def _thresholds(ck: Checker, value: Any, path: Path,
@@ -264,8 +274,11 @@ def check_limit_states(ck: Checker, value: Any, controllers: Collection[str]
                        "kind = \"stability\", \"rms_response\" or \"rms_control\")")
         return None
     out = {}
+    ok = ck.distinct(value, path, what="limit-state name")
     for name, v in value.items():
+        if not ck.label(name, (*path, name), what="limit-state name"):
+            continue
         rec = _check_limit_state(ck, name, v, (*path, name), controllers)
         if rec is not None:
             out[name] = rec
-    return out if len(out) == len(value) else None
+    return out if len(out) == len(value) and ok else None

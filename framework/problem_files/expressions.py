@@ -5,20 +5,24 @@ only if every node is on a short whitelist: numbers, the allowed parameter names
 unary signs, parentheses and a few functions of one argument (``sqrt``, ``exp``, ``log``,
 ``sin``, ``cos``, ``tan``, ``abs``).  Anything else (another call, an attribute, a subscript, a
 name beginning with an underscore, a string) is refused with a :class:`ModelError` that names
-it and its column.  The tree is then evaluated by walking it with NumPy on a batch; nothing is
-ever passed to ``eval`` or ``exec``.
+it and its column; so is a name written with characters Python would read as others (``𝑘``,
+MATHEMATICAL ITALIC SMALL K, is ``k`` to the parser).  The tree is then evaluated by walking it
+with NumPy on a batch; nothing is ever passed to ``eval`` or ``exec``.
 """
 
 from __future__ import annotations
 
 import ast
+import io
 import operator
+import tokenize
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 import numpy as np
 
 from robustrel.errors import ModelError
+from robustrel.uncertainty.names import name_problem
 
 __all__ = ["Expression", "parse_expression"]
 
@@ -107,6 +111,20 @@ def _check(text: str, node: ast.AST, names: frozenset[str], seen: list[str]) -> 
         raise _refuse(text, node, f"{type(node).__name__} {ast.unparse(node)!r}")
 
 
+def _check_raw_names(text: str) -> None:
+    """Raise for a name written with characters Python reads as others (``𝑘`` is ``k`` to
+    :func:`ast.parse`, which folds identifiers by NFKC): each name is checked as written."""
+    try:
+        tokens = [t for t in tokenize.generate_tokens(io.StringIO(text.strip()).readline)
+                  if t.type == tokenize.NAME]
+    except (tokenize.TokenError, SyntaxError):
+        return  # ast.parse says what is wrong
+    for tok in tokens:
+        problem = name_problem(tok.string, "name")
+        if problem is not None:
+            raise ModelError(f"expression {text!r}: {problem} (column {tok.start[1] + 1})")
+
+
 def parse_expression(text: Any, names: Iterable[str]) -> Expression:
     """Check an expression of parameter names and return it ready to evaluate.
 
@@ -131,6 +149,7 @@ def parse_expression(text: Any, names: Iterable[str]) -> Expression:
     if not isinstance(text, str) or len(text) > 10_000:
         raise ModelError(f"an expression must be a string of at most 10,000 characters or a "
                          f"number, got {text!r:.80}")
+    _check_raw_names(text)
     try:
         tree = ast.parse(text.strip(), mode="eval")
         seen: list[str] = []

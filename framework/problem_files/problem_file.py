@@ -36,6 +36,11 @@ from robustrel.problem_files.build import (
 )
 from robustrel.problem_files.checks import Checker
 from robustrel.problem_files.controls import check_controllers, check_limit_states
+from robustrel.problem_files.probes import (
+    check_fixed_values,
+    expression_sites,
+    probe_expressions,
+)
 from robustrel.problem_files.run import RunRow, iter_run
 from robustrel.problem_files.schema import (
     check_backends,
@@ -48,6 +53,8 @@ from robustrel.problem_files.text import Issue, KeyLines, ProblemFileError, read
 from robustrel.reliability.backend import Backend
 from robustrel.reliability.problem import ReliabilityProblem
 from robustrel.structures.structure import Structure
+from robustrel.uncertainty.domains import positive
+from robustrel.uncertainty.names import printable_problem
 from robustrel.uncertainty.parameter_space import ParameterSpace
 
 __all__ = ["TOP_LEVEL_KEYS", "ProblemFile", "ProblemFileError", "load_problem_file",
@@ -169,6 +176,8 @@ def _records(ck: Checker, data: dict[str, Any], registry: Any) -> dict[str, Any]
     for key in ("title", "description"):
         if key in data:
             ck.string(data[key], (key,))
+    if isinstance(data.get("title"), str) and printable_problem(data["title"], "the title"):
+        ck.error(("title",), str(printable_problem(data["title"], "the title")))
     raw = data.get("parameters")
     names = list(raw) if isinstance(raw, dict) else []
     params = check_parameters(ck, raw) if "parameters" in data else None
@@ -232,6 +241,19 @@ def _problems(ck: Checker, rec: dict[str, Any], space: ParameterSpace | None,
     return out
 
 
+def _evaluate_checks(ck: Checker, rec: dict[str, Any], space: ParameterSpace,
+                     structure: Structure, delay: Delay | None) -> None:
+    """The checks that evaluate the built model: fixed parameters in their domains, the mass
+    matrix at the means, expressions defined wherever an analysis may evaluate them."""
+    domains = dict(structure.domains)
+    if delay is not None:
+        domains.update({n: positive("delay") for n in delay.parameters})
+    before = ck.count()
+    check_fixed_values(ck, space, structure, domains)
+    if ck.count() == before:
+        probe_expressions(ck, expression_sites(rec["structure"]), space, domains)
+
+
 def parse_problem_file(text: str, source: str = "<text>") -> ProblemFile:
     """Check and build a problem file given as text (see :func:`load_problem_file`).
 
@@ -244,8 +266,12 @@ def parse_problem_file(text: str, source: str = "<text>") -> ProblemFile:
     """
     from robustrel.reliability.registry import get_registry
 
+    text = text.removeprefix("\ufeff")  # a UTF-8 byte-order mark (Windows editors write one)
     data = read_toml(text, source)
-    ck = Checker(KeyLines(text))
+    lines = KeyLines(text)
+    if lines.too_deep is not None:
+        raise ProblemFileError([lines.too_deep], source)
+    ck = Checker(lines)
     registry = get_registry()
     rec = _records(ck, data, registry)
     title = data.get("title") if isinstance(data.get("title"), str) else FilePath(source).stem
@@ -255,6 +281,8 @@ def parse_problem_file(text: str, source: str = "<text>") -> ProblemFile:
     structure = (attempt(ck, ("structure",), build_structure, rec["structure"], domains)
                  if rec["structure"] is not None else None)
     delay = build_delay(ck, rec["delay"], structure) if rec["delay"] is not None else None
+    if structure is not None and space is not None and rec["delay_ok"]:
+        _evaluate_checks(ck, rec, space, structure, delay)
     controllers, loops = _loops(ck, rec, structure, space, delay)
     problems = _problems(ck, rec, space, loops, title)
     backends = build_backends(ck, rec["backends"] or [], registry)

@@ -10,11 +10,13 @@ from collections.abc import Collection
 from dataclasses import dataclass
 from typing import Any
 
+from robustrel.control.delay import MAX_PADE_ORDER
 from robustrel.errors import BackendNotFoundError
 from robustrel.problem_files.checks import Checker, hint
 from robustrel.problem_files.text import Path
 from robustrel.reliability.options import _options_of
 from robustrel.uncertainty.domains import Domain, nonnegative, positive
+from robustrel.uncertainty.names import name_problem, printable_problem
 
 __all__ = ["DISTRIBUTIONS", "BackendRecord", "CorrelationRecord", "DelayRecord",
            "ParameterRecord", "check_backends", "check_correlation", "check_delay",
@@ -125,10 +127,13 @@ def _check_marginal(ck: Checker, kind: str, t: dict[str, Any], path: Path
 
 
 def _check_one(ck: Checker, name: str, value: Any, path: Path) -> ParameterRecord | None:
-    if not name.isidentifier() or name.startswith("_") or keyword.iskeyword(name):
-        ck.error(path, f"parameter name {name!r} must be an identifier (letters, digits and "
-                       "underscores, not starting with a digit or an underscore, not a Python "
-                       "keyword)")
+    problem = name_problem(name, "parameter name")
+    if problem is None and (name.startswith("_") or keyword.iskeyword(name)):
+        problem = (f"parameter name {name!r} must be an identifier (letters, digits and "
+                   "underscores, not starting with a digit or an underscore, not a Python "
+                   "keyword)")
+    if problem is not None:
+        ck.error(path, problem)
         return None
     if isinstance(value, int | float) and not isinstance(value, bool):
         v = ck.number(value, path, what="a fixed value")
@@ -153,6 +158,9 @@ def _check_one(ck: Checker, name: str, value: Any, path: Path) -> ParameterRecor
     if not isinstance(unit, str):
         ck.error((*path, "unit"), "must be a string (e.g. \"lbf/in\")")
         return None
+    if printable_problem(unit, "the unit"):
+        ck.error((*path, "unit"), str(printable_problem(unit, "the unit")))
+        return None
     if args is None or ("domain" in t and domain is None):
         return None
     return ParameterRecord(name, kind, args, domain, unit, path)
@@ -173,12 +181,13 @@ def check_parameters(ck: Checker, value: Any) -> dict[str, ParameterRecord] | No
         ck.error(path, "must be a table of at least one parameter ([parameters] with name = "
                        "value lines, or [parameters.name] tables)")
         return None
+    distinct = ck.distinct(value, path, what="parameter name")
     out = {}
     for name, v in value.items():
         rec = _check_one(ck, name, v, (*path, name))
         if rec is not None:
             out[name] = rec
-    if len(out) < len(value):
+    if len(out) < len(value) or not distinct:
         return None
     if not any(r.is_random for r in out.values()):
         ck.error(path, "every parameter is fixed: give at least one a distribution with a "
@@ -266,8 +275,9 @@ def check_delay(ck: Checker, value: Any, parameters: Collection[str]) -> DelayRe
     if t is None or "parameter" not in t:
         return None
     names = ck.names(t["parameter"], (*path, "parameter"), parameters, what="parameter")
-    order = ck.number(t.get("order", 3), (*path, "order"), low=1, integer=True,
-                      what="the Pade order")
+    order = ck.number(t.get("order", 3), (*path, "order"), low=1, high=MAX_PADE_ORDER,
+                      integer=True, what=f"the Pade order, 1 to {MAX_PADE_ORDER}: higher ones "
+                      "are realised with wrong, eventually unstable, poles")
     if names is None or order is None:
         return None
     return DelayRecord(names, int(order))

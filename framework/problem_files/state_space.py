@@ -8,16 +8,14 @@ from collections.abc import Collection
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
-from robustrel.problem_files.checks import Checker, Entry
-from robustrel.problem_files.matrices import build_matrix, entry_parts
+from robustrel.problem_files.checks import Checker
+from robustrel.problem_files.matrices import EntryParts, build_matrix, entry_parts
 from robustrel.problem_files.text import Path
 from robustrel.structures.state_space import StateSpaceStructure
 
 __all__ = ["STATE_SPACE_KEYS", "StateSpaceRecord", "build_state_space", "check_state_space"]
 
-Parts = list[tuple[Entry, np.ndarray]]
+Parts = EntryParts
 #: The keys of a state-space structure.
 STATE_SPACE_KEYS = ("kind", "A", "B", "E", "outputs")
 
@@ -53,10 +51,14 @@ def _outputs(ck: Checker, value: Any, path: Path, parameters: Collection[str], n
         return None
     out: dict[str, tuple[Parts, Parts | None]] = {}
     before = ck.count()
+    ck.distinct([*(f"z{i + 1}" for i in range(n)), *value], path, what="response name")
     for name, spec in value.items():
         p = (*path, name)
-        if not name.isidentifier() or name.startswith("_"):
-            ck.error(p, f"response name {name!r} must be an identifier not starting with '_'")
+        if not ck.label(name, p, what="response name", identifier=True):
+            continue
+        if name.startswith("_") or name in {f"z{i + 1}" for i in range(n)}:
+            ck.error(p, f"response name {name!r} must be an identifier not starting with '_' "
+                        f"and not a state's own response (z1 .. z{n})")
             continue
         if isinstance(spec, dict):
             t = ck.table(spec, p, allowed=("row", "feedthrough"), required=("row",))
@@ -124,10 +126,13 @@ def build_state_space(record: StateSpaceRecord, domains: dict[str, Any]) -> Stat
         The physical domains the file gives.
     """
     n, r = record.n_states, record.n_inputs
-    outputs = {name: (build_matrix(row, (1, n)),
-                      None if feed is None else build_matrix(feed, (1, r)))
+    where = "structure.outputs"
+    outputs = {name: (build_matrix(row, (1, n), f"{where}.{name}"),
+                      None if feed is None else build_matrix(feed, (1, r),
+                                                             f"{where}.{name}.feedthrough"))
                for name, (row, feed) in record.outputs.items()}
     return StateSpaceStructure(
-        build_matrix(record.A, (n, n)), build_matrix(record.B, (n, r)),
-        build_matrix(record.E, (n, record.n_excitations)), outputs=outputs, n_states=n,
-        n_inputs=r, domains=domains)
+        build_matrix(record.A, (n, n), "structure.A"), build_matrix(record.B, (n, r),
+                                                                    "structure.B"),
+        build_matrix(record.E, (n, record.n_excitations), "structure.E"), outputs=outputs,
+        n_states=n, n_inputs=r, domains=domains)

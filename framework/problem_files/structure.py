@@ -14,7 +14,7 @@ import numpy as np
 
 from robustrel.problem_files.checks import Checker, Entry
 from robustrel.problem_files.expressions import Expression
-from robustrel.problem_files.matrices import build_matrix, entry_parts
+from robustrel.problem_files.matrices import EntryParts, build_matrix, entry_parts
 from robustrel.problem_files.state_space import (
     STATE_SPACE_KEYS,
     StateSpaceRecord,
@@ -32,7 +32,7 @@ from robustrel.uncertainty.domains import Domain
 __all__ = ["DEVICES", "STRUCTURE_KINDS", "StructureRecord", "build_structure",
            "check_structure"]
 
-Parts = list[tuple[Entry, np.ndarray]]
+Parts = EntryParts
 
 #: The kinds of structure and their keys.
 STRUCTURE_KINDS: dict[str, tuple[str, ...]] = {
@@ -268,10 +268,12 @@ def check_structure(ck: Checker, value: Any, parameters: Collection[str]
     labels = None
     if "dof_labels" in t:
         v = t["dof_labels"]
+        p = (*path, "dof_labels")
         if not isinstance(v, list) or len(v) != n or not all(isinstance(s, str) for s in v):
-            ck.error((*path, "dof_labels"), f"must be an array of {n} strings, one per degree "
-                                             "of freedom")
-        else:
+            ck.error(p, f"must be an array of {n} strings, one per degree of freedom")
+        elif all([ck.label(s, (*p, i), what="degree-of-freedom label")
+                  for i, s in enumerate(v)]) and ck.distinct(v, p, what="degree-of-freedom "
+                                                                     "label"):
             labels = tuple(v)
     if ck.count() > before:
         return None
@@ -284,17 +286,21 @@ def _device(kind: str, args: dict[str, Any]) -> Device:
     return cls(*floors, **{k: v for k, v in args.items() if k not in _FLOORS})
 
 
-def _story_value(v: Entry) -> Any:
+def _story_value(v: Entry, where: str) -> Any:
     """A story value as :class:`~robustrel.ShearBuilding` takes it: a number, a parameter name,
     or an expression as a (1, 1) matrix (an Affine when it is affine in the parameters)."""
     if not isinstance(v, Expression):
         return float(v)
-    return _plain(v) or build_matrix([(v, np.ones((1, 1)))], (1, 1))
+    return _plain(v) or build_matrix([(v, np.ones((1, 1)))], (1, 1), where)
+
+
+def _stories_of(values: list[Entry], role: str) -> list[Any]:
+    return [_story_value(v, f"structure.{role}[{i}]") for i, v in enumerate(values)]
 
 
 def _damping_spec(damping: Any, n: int) -> Any:
-    if damping is None or isinstance(damping, list):
-        return None if damping is None else build_matrix(damping, (n, n))
+    if damping is None or isinstance(damping, EntryParts):
+        return None if damping is None else build_matrix(damping, (n, n), "structure.damping")
     if damping[0] == "rayleigh":
         return RayleighDamping(damping[1], damping[2])
     return ModalDamping(damping[1])
@@ -318,18 +324,19 @@ def build_structure(record: StructureRecord | StateSpaceRecord,
     if record.kind == "shear_building":
         damping = record.damping
         return ShearBuilding(
-            mass=[_story_value(v) for v in record.mass],  # type: ignore[arg-type]
-            stiffness=[_story_value(v) for v in record.stiffness],  # type: ignore[arg-type]
-            damping=([_story_value(v) for v in damping] if isinstance(damping, list)
+            mass=_stories_of(record.mass, "mass"),  # type: ignore[arg-type]
+            stiffness=_stories_of(record.stiffness, "stiffness"),  # type: ignore[arg-type]
+            damping=(_stories_of(damping, "damping") if isinstance(damping, list)
                      else _damping_spec(damping, n)),
             devices=devices, dof_labels=record.dof_labels, domains=domains)
     return LinearStructure(
-        build_matrix(record.mass, (n, n)),  # type: ignore[arg-type]
-        build_matrix(record.stiffness, (n, n)),  # type: ignore[arg-type]
+        build_matrix(record.mass, (n, n), "structure.mass"),  # type: ignore[arg-type]
+        build_matrix(record.stiffness, (n, n), "structure.stiffness"),  # type: ignore[arg-type]
         None if record.actuators is None else build_matrix(record.actuators,
-                                                           (n, record.n_forces)),
+                                                           (n, record.n_forces),
+                                                           "structure.actuators"),
         damping=_damping_spec(record.damping, n),
         excitation=None if record.excitation is None
-        else build_matrix(record.excitation, (n, record.n_excitations)),
+        else build_matrix(record.excitation, (n, record.n_excitations), "structure.excitation"),
         ground=record.ground, devices=devices, n_dof=n, n_actuators=record.n_forces,
         domains=domains, dof_labels=record.dof_labels)

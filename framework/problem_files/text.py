@@ -5,20 +5,27 @@ A key path is a tuple of table keys and array indices, written ``structure.mass[
 it) for table headers (``[a.b]``, ``[[a]]``), ``key = value`` lines (dotted keys included),
 inline tables and the elements of arrays, so that an error about any value can name the line it
 stands on.  A key that the file does not contain (a missing one) gets the line of the nearest
-enclosing table that it does; a path none of whose prefixes is in the file gets no line.
+enclosing table that it does; a path none of whose prefixes is in the file gets no line.  The
+scan is linear in the file's length, and it bounds how deep arrays and inline tables nest
+(:data:`MAX_ARRAY_DEPTH`, :data:`MAX_NESTING`).  A UTF-8 byte-order mark at the start of the
+text is skipped (Windows editors write one).
 """
 
 from __future__ import annotations
 
+import bisect
 import re
 import tomllib
+from array import array
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from robustrel.errors import ModelError
+from robustrel.uncertainty.names import describe
 
-__all__ = ["Issue", "KeyLines", "Path", "ProblemFileError", "format_path", "read_toml"]
+__all__ = ["MAX_ARRAY_DEPTH", "MAX_NESTING", "Issue", "KeyLines", "Path", "ProblemFileError",
+           "format_path", "read_toml"]
 
 Path = tuple[str | int, ...]
 _BARE = re.compile(r"[A-Za-z0-9_-]+")
@@ -38,9 +45,24 @@ def format_path(path: Sequence[str | int]) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
-            key = part if _BARE.fullmatch(part) else '"' + part.replace('"', '\\"') + '"'
+            key = part if _BARE.fullmatch(part) else _quoted(part)
             out += f".{key}" if out else key
     return out or "(top level)"
+
+
+def _quoted(key: str) -> str:
+    """A key as a TOML basic string, every character that does not print escaped (so that a
+    key holding a newline or an escape sequence cannot forge a line of a message)."""
+    out = []
+    for ch in key:
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif ch.isprintable():
+            out.append(ch)
+        else:
+            out.append(f"\\u{ord(ch):04X}" if ord(ch) < 0x10000 else f"\\U{ord(ch):08X}")
+    return '"' + "".join(out) + '"'
+
 
 
 @dataclass(frozen=True)
@@ -94,17 +116,32 @@ class ProblemFileError(ModelError):
         return [i.format(self.source) for i in self.issues]
 
 
+def _error_position(text: str, line: int, column: int) -> str:
+    """What stands at a (1-based) line and column when it is a character that cannot be seen
+    (a byte-order mark, a zero-width space, a control character), for a syntax error's message."""
+    offsets = [0] + [m.end() for m in re.finditer("\n", text)]
+    if not 1 <= line <= len(offsets):
+        return ""
+    pos = offsets[line - 1] + column - 1
+    ch = text[pos] if 0 <= pos < len(text) else ""
+    if not ch or (ch.isprintable() and not ch.isspace() and ord(ch) != 0xFEFF) or ch in " \t\n":
+        return ""
+    mark = ", a byte-order mark where only the file's start may hold one" if ch == "\ufeff" else ""
+    return f" (the character there is {describe(ch)}{mark}, which cannot be seen: delete it)"
+
+
 def read_toml(text: str, source: str = "") -> dict[str, Any]:
     """The file's tables, or a :class:`ProblemFileError` with the line and column of a TOML
-    syntax error.
+    syntax error (and of values nested too deeply for the parser).
 
     Parameters
     ----------
     text : str
-        The file's text.
+        The file's text (a byte-order mark at its start is skipped).
     source : str
         Its name, for the message.
     """
+    text = text.removeprefix("\ufeff")
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -113,24 +150,56 @@ def read_toml(text: str, source: str = "") -> dict[str, Any]:
         line = int(m.group(1)) if m else None
         what = msg[: m.start()].strip() if m else msg
         col = f" at column {m.group(2)}" if m else ""
-        raise ProblemFileError([Issue("TOML syntax", f"{what}{col}; the file is not valid TOML "
-                                      "(https://toml.io)", line)], source) from None
+        seen = _error_position(text, int(m.group(1)), int(m.group(2))) if m else ""
+        raise ProblemFileError([Issue("TOML syntax", f"{what}{col}{seen}; the file is not valid "
+                                      "TOML (https://toml.io)", line)], source) from None
+    except RecursionError:
+        deep = KeyLines(text).too_deep
+        issue = deep or Issue("TOML syntax", "values are nested too deeply for the TOML parser; "
+                              f"a problem file nests arrays at most {MAX_ARRAY_DEPTH} deep")
+        raise ProblemFileError([issue], source) from None
+
+
+#: How deep arrays may nest in arrays: what the deepest value of a problem file needs, a
+#: transfer-function controller's numerators (actuator, sensor, coefficients); a matrix needs 2.
+MAX_ARRAY_DEPTH = 3
+#: How deep arrays and inline tables may nest together (a parameter's inline table holding its
+#: domain's array is 2; deeper nesting is refused before anything walks it recursively).
+MAX_NESTING = 8
+_BLANKS = re.compile(r"(?:[ \t\r\n]++|#[^\n]*+)*+")
+_SPACES = re.compile(r"[ \t\r]*")
+_SCALAR = re.compile(r"[^,\]}\s#]+")
+#: An array element that is a number (or another bare value) with the blanks, comments and
+#: comma around it; possessive, so that a word of a comment is never taken for an element.
+_ELEMENT = re.compile(r"(?:[ \t\r\n]++|#[^\n]*+)*+([^,\[\]{}\s#\"']++)(?:[ \t\r\n]++|#[^\n]*+)*+,?")
 
 
 class KeyLines:
-    """The line of every key, table and array element of a (valid) TOML text.
+    """The line of every key, table and array element of a (valid) TOML text, read in one pass
+    in linear time: positions are recorded as the scan meets them and turned into lines (by
+    bisection in the offsets of the newlines) only when a line is asked for.
 
     Parameters
     ----------
     text : str
         The file's text.
+
+    Attributes
+    ----------
+    too_deep : Issue or None
+        The first value nested deeper than :data:`MAX_ARRAY_DEPTH` arrays or
+        :data:`MAX_NESTING` arrays and inline tables, where the scan stopped.
     """
 
     def __init__(self, text: str) -> None:
-        self.text = text
-        self.lines: dict[Path, int] = {}
+        self.text = text.removeprefix("\ufeff")
+        self._keys_at: dict[Path, int] = {}
+        self._elements: dict[Path, array] = {}
         self._arrays: dict[Path, int] = {}
+        self._newlines = array("q", (m.start() for m in re.finditer("\n", self.text)))
         self._pos = 0
+        self._depth = [0, 0]  # arrays, arrays and inline tables
+        self.too_deep: Issue | None = None
         try:
             self._scan()
         except (IndexError, ValueError):  # text tomllib accepted but this scanner does not
@@ -146,29 +215,26 @@ class KeyLines:
         """
         path = tuple(path)
         while path:
-            if path in self.lines:
-                return self.lines[path]
-            path = path[:-1]
+            if path in self._keys_at:
+                return self._line(self._keys_at[path])
+            last, parent = path[-1], path[:-1]
+            if isinstance(last, int) and parent in self._elements:
+                positions = self._elements[parent]
+                if 0 <= last < len(positions):
+                    return self._line(positions[last])
+            path = parent
         return None
 
     # ------------------------------------------------------------------ the scanner
     def _line(self, pos: int) -> int:
-        return self.text.count("\n", 0, pos) + 1
+        return bisect.bisect_left(self._newlines, pos) + 1
 
     def _record(self, path: Path, pos: int) -> None:
-        self.lines.setdefault(path, self._line(pos))
+        self._keys_at.setdefault(path, pos)
 
     def _skip_blank(self, newlines: bool) -> None:
-        t = self.text
-        while self._pos < len(t):
-            c = t[self._pos]
-            if c in " \t\r" or (newlines and c == "\n"):
-                self._pos += 1
-            elif c == "#" and newlines:
-                end = t.find("\n", self._pos)
-                self._pos = len(t) if end < 0 else end
-            else:
-                return
+        pattern = _BLANKS if newlines else _SPACES
+        self._pos = pattern.match(self.text, self._pos).end()  # type: ignore[union-attr]
 
     def _scan(self) -> None:
         t = self.text
@@ -240,11 +306,11 @@ class KeyLines:
         if c in "\"'":
             self._string()
         elif c == "[":
-            self._array(path)
+            self._nested(path, is_array=True)
         elif c == "{":
-            self._inline_table(path)
+            self._nested(path, is_array=False)
         else:
-            m = re.compile(r"[^,\]}\s#]+").match(t, self._pos)
+            m = _SCALAR.match(t, self._pos)
             self._pos = m.end() if m else self._pos + 1
 
     def _string(self) -> str:
@@ -263,20 +329,47 @@ class KeyLines:
         self._pos = i + 1
         return value.replace('\\"', '"') if q == '"' else value
 
+    def _nested(self, path: Path, *, is_array: bool) -> None:
+        """An array or an inline table, its depth bounded (a ValueError stops the scan)."""
+        self._depth[0] += is_array
+        self._depth[1] += 1
+        if self._depth[0] > MAX_ARRAY_DEPTH or self._depth[1] > MAX_NESTING:
+            self.too_deep = Issue(format_path(path), self._too_deep_message(),
+                                  self._line(self._pos))
+            raise ValueError("nested too deeply")
+        (self._array if is_array else self._inline_table)(path)
+        self._depth[0] -= is_array
+        self._depth[1] -= 1
+
+    def _too_deep_message(self) -> str:
+        if self._depth[0] > MAX_ARRAY_DEPTH:
+            return (f"holds arrays nested more than {MAX_ARRAY_DEPTH} deep; a matrix is an array "
+                    "of rows (2 deep), and the deepest value of a problem file, a "
+                    "transfer-function controller's numerators (one array per actuator of one "
+                    f"per sensor of coefficients), is {MAX_ARRAY_DEPTH} deep")
+        return (f"holds arrays and inline tables nested more than {MAX_NESTING} deep; write the "
+                "deeper tables as [table] sections")
+
     def _array(self, path: Path) -> None:
         self._pos += 1
-        index = 0
+        t = self.text
+        positions = self._elements.setdefault(path, array("q"))
+        element = _ELEMENT.match
         while True:
+            m = element(t, self._pos)
+            if m is not None:  # a number (or a bare word) and its comma, the common case
+                positions.append(m.start(1))
+                self._pos = m.end()
+                continue
             self._skip_blank(True)
-            if self.text[self._pos] == "]":
+            if t[self._pos] == "]":
                 self._pos += 1
                 return
-            self._record((*path, index), self._pos)
-            self._value((*path, index))
+            positions.append(self._pos)
+            self._value((*path, len(positions) - 1))
             self._skip_blank(True)
-            if self.text[self._pos] == ",":
+            if t[self._pos] == ",":
                 self._pos += 1
-            index += 1
 
     def _inline_table(self, path: Path) -> None:
         self._pos += 1

@@ -14,6 +14,7 @@ from robustrel.arrays.blocks import stack_columns
 from robustrel.arrays.real_numbers import real_array
 from robustrel.errors import ModelError
 from robustrel.structures.structure import Batch
+from robustrel.uncertainty.names import check_distinct, check_name
 
 __all__ = ["Affine", "MatrixSpec", "as_matrix_spec"]
 
@@ -34,8 +35,9 @@ class Affine:
     """
 
     def __init__(self, constant: Any = None, **terms: Any) -> None:
-        mats = {k: real_array(f"term {k!r}", v, "a matrix of real numbers")
-                for k, v in terms.items()}
+        mats = {check_name(k, "an Affine term's parameter name"):
+                real_array(f"term {k!r}", v, "a matrix of real numbers") for k, v in terms.items()}
+        check_distinct(mats, "an Affine term's parameter name")
         shapes = {m.shape for m in mats.values()}
         if constant is not None:
             shapes.add(real_array("constant", constant, "a matrix of real numbers").shape)

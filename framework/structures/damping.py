@@ -12,6 +12,7 @@ import numpy as np
 from robustrel.arrays.real_numbers import real_array
 from robustrel.errors import ModelError
 from robustrel.structures.structure import Batch
+from robustrel.uncertainty.names import check_name
 
 __all__ = ["ModalDamping", "RayleighDamping"]
 
@@ -27,7 +28,9 @@ class RayleighDamping:
 
     def __init__(self, a0: float | str = 0.0, a1: float | str = 0.0) -> None:
         for name, v in (("a0", a0), ("a1", a1)):
-            if not isinstance(v, str):
+            if isinstance(v, str):
+                check_name(v, f"{name}, the name of a parameter,")
+            else:
                 real_array(name, v, "a number or the name of a parameter")
         self.a0, self.a1 = a0, a1
 

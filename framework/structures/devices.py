@@ -20,6 +20,7 @@ import numpy as np
 
 from robustrel.errors import ModelError
 from robustrel.uncertainty.domains import Domain, nonnegative, positive
+from robustrel.uncertainty.names import name_problem
 
 __all__ = ["ActiveBrace", "ActiveMassDriver", "ActiveTendon", "Device", "DeviceRows"]
 
@@ -38,9 +39,9 @@ class DeviceRows(NamedTuple):
 def _coefficient(name: str, value: Any, *, what: str) -> Coefficient:
     """A number (finite) or a parameter name, as given; a ModelError naming ``name`` else."""
     if isinstance(value, str):
-        if not value.isidentifier():
-            raise ModelError(f"{name} must be a number or the name of a parameter, got "
-                             f"{value!r}")
+        problem = name_problem(value, f"{name}, the name of a parameter,")
+        if problem:
+            raise ModelError(f"{name} must be a number or the name of a parameter: {problem}")
         return value
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
         raise ModelError(f"{name} must be {what} or the name of a parameter, got {value!r}")

@@ -5,7 +5,11 @@ matrix and the excitation each as an :class:`Affine` matrix (a constant plus nam
 terms, ``M = M0 + sum_i theta_i M_i``) or as a callable returning the batched matrices, so that a
 frame from a finite-element program, a building with a mass driver or any shear building can be
 posed without a new class.  Damping may also be Rayleigh's (``a0 M + a1 K``) or modal ratios
-(:mod:`robustrel.structures.damping`).  The state is ``z = [q, q']``, as for
+(:mod:`robustrel.structures.damping`), both of the building with its braces' springs (the
+modes the structure has), a mass driver's own spring and dashpot apart.  A mass matrix that
+can never be positive definite is refused when the structure is built
+(:mod:`robustrel.structures.masses`); a sample whose mass matrix is not lies outside the
+physical domain (:meth:`LinearStructure.physical`).  The state is ``z = [q, q']``, as for
 :class:`~robustrel.ShearBuilding`.
 """
 
@@ -21,8 +25,10 @@ from robustrel.errors import ModelError
 from robustrel.structures.affine import Affine, MatrixSpec, as_matrix_spec
 from robustrel.structures.damping import ModalDamping, RayleighDamping
 from robustrel.structures.devices import Device
+from robustrel.structures.masses import check_fixed_mass, lowest_mass, singular_mass
 from robustrel.structures.structure import Batch, PlantBatch, Structure
 from robustrel.uncertainty.domains import Domain
+from robustrel.uncertainty.names import check_distinct, check_name
 
 __all__ = ["LinearStructure"]
 
@@ -102,19 +108,15 @@ class LinearStructure(Structure):
                              "not both")
         self.ground = None if excitation is not None else _ground(ground, self.n_dof,
                                                                   self.n_total_dof)
-        names = [*parameters]
-        for spec in (self.mass, self.stiffness, self.actuators, self.damping, self.excitation,
-                     *self.devices):
-            names += list(getattr(spec, "parameter_names", ()))
-        self._parameter_names = tuple(dict.fromkeys(names))
+        self._parameter_names = _parameter_names(
+            parameters, (self.mass, self.stiffness, self.actuators, self.damping,
+                         self.excitation, *self.devices))
         self._domains = {k: v for d in self.devices for k, v in d.domains.items()}
-        self._domains.update(domains or {})
-        labels = (tuple(str(i + 1) for i in range(self.n_dof)) if dof_labels is None
-                  else tuple(str(v) for v in dof_labels))
-        if len(labels) != self.n_dof:
-            raise ModelError(f"dof_labels has {len(labels)} names for {self.n_dof} degrees of "
-                             "freedom")
-        self.dof_labels = labels + tuple(lb for d in self.devices for lb in d.extra_labels)
+        self._domains.update({check_name(k, "parameter name of a domain"): v
+                              for k, v in (domains or {}).items()})
+        self.dof_labels = _labels(dof_labels, self.n_dof, self.devices)
+        if isinstance(self.mass, Affine):
+            check_fixed_mass(self.mass, self.dof_labels[:self.n_dof])
         self._outputs = _output_names(self.n_total_dof, self.ground is not None,
                                       self._n_forces, len(self.devices))
 
@@ -158,16 +160,34 @@ class LinearStructure(Structure):
         if rows.size:
             sub = {k: (np.asarray(v)[rows] if np.size(v) == ok.size else v)
                    for k, v in p.items()}
-            M = self.second_order(sub)[0]
-            lowest = (np.diagonal(M, axis1=1, axis2=2).min(axis=1) if _diagonal(self.mass)
-                      else np.linalg.eigvalsh(M)[:, 0])
+            lowest = lowest_mass(self.mass_matrices(sub), _diagonal(self.mass))
             bad = ~(lowest > 0)
             if bad.any():
                 ok = ok.copy()
                 ok[rows[bad]] = False
+                shown = np.nanmin(lowest[bad]) if np.isfinite(lowest[bad]).any() else np.nan
                 why = [*why, f"mass matrix not positive definite (smallest eigenvalue "
-                             f"{lowest[bad].min():.3g})"]
+                             f"{shown:.3g})" if np.isfinite(shown)
+                       else "mass matrix with entries that are not finite"]
         return ok, why
+
+    def mass_matrices(self, p: Batch) -> np.ndarray:
+        """The mass matrices (N, n, n) of a batch, the devices' masses included (nothing else
+        is computed: no damping model, no solve).
+
+        Parameters
+        ----------
+        p : mapping name -> (N,) array
+            The batch.
+        """
+        n, nt = self.n_dof, self.n_total_dof
+        M0 = _shaped("mass", self.mass(p), (n, n))
+        M = np.zeros((len(M0), nt, nt))
+        M[:, :n, :n] = M0
+        spare = np.zeros_like(M)
+        for device, own in zip(self.devices, self._own, strict=True):
+            device.add_terms(p, M, spare, spare, own)
+        return M
 
     @property
     def mode_shape_states(self) -> dict[str, int]:
@@ -187,20 +207,21 @@ class LinearStructure(Structure):
         M0 = _shaped("mass", self.mass(p), (n, n))
         K0 = _shaped("stiffness", self.stiffness(p), (n, n))
         N = M0.shape[0]
-        if self.damping is None:
-            C0 = np.zeros_like(M0)
-        elif isinstance(self.damping, RayleighDamping | ModalDamping):
-            C0 = self.damping.matrix(p, M0, K0)
-        else:
-            C0 = _shaped("damping", self.damping(p), (n, n))
         M, C, K = (np.zeros((N, nt, nt)) for _ in range(3))
-        M[:, :n, :n], C[:, :n, :n], K[:, :n, :n] = M0, C0, K0
+        M[:, :n, :n], K[:, :n, :n] = M0, K0
+        attached = [(d, own) for d, own in zip(self.devices, self._own, strict=True)
+                    if d.extra_dofs]
+        for device, own in zip(self.devices, self._own, strict=True):
+            if not device.extra_dofs:  # a brace's spring is the building's: damped with it
+                device.add_terms(p, M, C, K, own)
+        C[:, :n, :n] += self._damping_matrices(p, M[:, :n, :n], K[:, :n, :n])
+        for device, own in attached:  # a mass driver brings its own spring and dashpot
+            device.add_terms(p, M, C, K, own)
         Bu = np.zeros((N, nt, self._n_inputs))
         if self.actuators is not None:
             Bu[:, :n, :self._n_forces] = _shaped("actuators", self.actuators(p),
                                                  (n, self._n_forces))
         for j, (device, own) in enumerate(zip(self.devices, self._own, strict=True)):
-            device.add_terms(p, M, C, K, own)
             Bu[:, :, self._n_forces + j] = device.input_column(p, N, nt, own)
         E = None
         if self.excitation is not None:
@@ -210,11 +231,37 @@ class LinearStructure(Structure):
             E[:, :n] = E0
         return M, C, K, Bu, E
 
+    def _damping_matrices(self, p: Batch, M: np.ndarray, K: np.ndarray) -> np.ndarray:
+        """The damping matrices (N, n, n) of the structure's own degrees of freedom, Rayleigh's
+        and modal from the mass and stiffness ``M, K`` the modes see (a brace's included)."""
+        n = self.n_dof
+        if self.damping is None:
+            return np.zeros_like(M)
+        if not isinstance(self.damping, RayleighDamping | ModalDamping):
+            return _shaped("damping", self.damping(p), (n, n))
+        try:
+            return self.damping.matrix(p, M, K)
+        except np.linalg.LinAlgError:  # a mass matrix that is not positive definite
+            raise singular_mass(M, p, self.mass_parameters, self.dof_labels) from None
+
+    @property
+    def mass_parameters(self) -> tuple[str, ...]:
+        """The parameters the mass matrix reads (the devices' masses included)."""
+        names = list(getattr(self.mass, "parameter_names", ()))
+        for d in self.devices:
+            if d.extra_dofs:
+                names += [v for k, v in d.coefficients.items() if k == "mass" and
+                          isinstance(v, str)]
+        return tuple(dict.fromkeys(names))
+
     def matrices(self, p: Batch) -> PlantBatch:
         M, C, K, Bu, E = self.second_order(p)
         N, n, r = M.shape[0], self.n_total_dof, self._n_inputs
-        sol = np.linalg.solve(M, np.concatenate([K, C, Bu] + ([E] if E is not None else []),
-                                                axis=2))
+        try:
+            sol = np.linalg.solve(M, np.concatenate([K, C, Bu] + ([E] if E is not None else []),
+                                                    axis=2))
+        except np.linalg.LinAlgError:
+            raise singular_mass(M, p, self.mass_parameters, self.dof_labels) from None
         A = np.zeros((N, 2 * n, 2 * n))
         A[:, :n, n:] = np.eye(n)
         A[:, n:, :n] = -sol[:, :, :n]
@@ -257,6 +304,40 @@ class LinearStructure(Structure):
                 rows = (device.force if nm[0] == "f" else device.stroke)(p, N, n, own)
                 C[:, row, :n], C[:, row, n:], D[:, row, i] = rows.cq, rows.cv, rows.d
         return C, D
+
+
+def _parameter_names(given: Sequence[str], specs: Sequence[Any]) -> tuple[str, ...]:
+    """The parameters given and those every spec and device reads, each name checked, no two
+    folding to one."""
+    if isinstance(given, str):
+        given = (given,)
+    names = [check_name(v, "parameter name") for v in given]
+    for spec in specs:
+        names += [check_name(v, "parameter name")
+                  for v in getattr(spec, "parameter_names", ())]
+    out = tuple(dict.fromkeys(names))
+    check_distinct(out, "parameter name")
+    return out
+
+
+def _labels(dof_labels: Sequence[str] | None, n: int,
+            devices: Sequence[Device]) -> tuple[str, ...]:
+    """The labels of the structure's degrees of freedom and then of the devices' own, each one
+    that prints, no two folding to one."""
+    labels = (tuple(str(i + 1) for i in range(n)) if dof_labels is None
+              else tuple(check_name(v, "degree-of-freedom label", identifier=False)
+                         if not isinstance(v, int | np.integer) else str(v)
+                         for v in dof_labels))
+    if len(labels) != n:
+        raise ModelError(f"dof_labels has {len(labels)} names for {n} degrees of freedom")
+    out = labels + tuple(lb for d in devices for lb in d.extra_labels)
+    dup = [lb for i, lb in enumerate(out) if lb in out[:i]]
+    if dup:
+        raise ModelError(f"degree-of-freedom label {dup[0]!r} is given twice (the devices' "
+                         f"own are {[lb for d in devices for lb in d.extra_labels]}); give each "
+                         "degree of freedom its own label")
+    check_distinct(out, "degree-of-freedom label")
+    return out
 
 
 def _checked_devices(devices: Sequence[Device], n_dof: int) -> tuple[Device, ...]:
@@ -313,8 +394,7 @@ def _shaped(name: str, value: Any, shape: tuple[int, int]) -> np.ndarray:
 
 
 def _check_shapes(structure: LinearStructure, n: int, r: int) -> None:
-    """A ModelError for an Affine or constant matrix of the wrong shape, and for a constant mass
-    that is not symmetric positive definite."""
+    """A ModelError for an Affine or constant matrix of the wrong shape."""
     expected = {"mass": (n, n), "stiffness": (n, n), "damping": (n, n), "actuators": (n, r),
                 "excitation": (n, None)}
     for name, want in expected.items():
@@ -325,11 +405,6 @@ def _check_shapes(structure: LinearStructure, n: int, r: int) -> None:
             shown = f"({want[0]}, {want[1] if want[1] is not None else 'l'})"
             raise ModelError(f"{name} has shape {spec.shape}; with {n} degrees of freedom (the "
                              f"mass matrix's size) it must be {shown}")
-    mass = structure.mass
-    if isinstance(mass, Affine) and not mass.terms:
-        M = mass.constant
-        if not np.allclose(M, M.T) or np.linalg.eigvalsh(0.5 * (M + M.T))[0] <= 0:
-            raise ModelError(f"the mass matrix {M.tolist()} must be symmetric positive definite")
 
 
 def _diagonal(spec: MatrixSpec) -> bool:

@@ -27,6 +27,7 @@ from robustrel.structures.devices import ActiveTendon, Device
 from robustrel.structures.linear_structure import LinearStructure
 from robustrel.structures.structure import Batch
 from robustrel.uncertainty.domains import Domain, nonnegative, positive
+from robustrel.uncertainty.names import name_problem
 
 __all__ = ["ShearBuilding", "story_matrices"]
 
@@ -62,10 +63,10 @@ def _pattern(n: int, i: int, *, diagonal: bool) -> np.ndarray:
 def _story_value(where: str, v: Any) -> _Story:
     """A story value as (constant, {parameter: coefficient}, other part or None)."""
     if isinstance(v, str):
-        if not v.isidentifier():
-            raise ModelError(f"{where} is {v!r}, not the name of a parameter; a story value is "
-                             "a number, a parameter name, a (1, 1) Affine or a callable of the "
-                             "batch")
+        problem = name_problem(v, f"{where}, the name of a parameter,")
+        if problem:
+            raise ModelError(f"{problem}; a story value is a number, a parameter name, a (1, 1) "
+                             "Affine or a callable of the batch")
         return 0.0, {v: 1.0}, None
     if isinstance(v, Affine):
         if v.shape != (1, 1):
@@ -117,6 +118,9 @@ def _story_spec(role: str, values: Sequence[Any], *, diagonal: bool) -> Affine |
     others = []
     for i, v in enumerate(values):
         c, coefs, other = _story_value(f"{role}[{i}]", v)
+        if role == "mass" and not coefs and other is None and not c > 0:
+            raise ModelError(f"mass[{i}], the mass of floor {i + 1}, is {v!r}: a floor's mass "
+                             "must be a finite number > 0 (or a parameter's name)")
         T = _pattern(n, i, diagonal=diagonal)
         if c != 0:
             constant = constant + c * T

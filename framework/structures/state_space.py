@@ -17,6 +17,7 @@ from robustrel.errors import ModelError
 from robustrel.structures.affine import Affine, MatrixSpec, as_matrix_spec
 from robustrel.structures.structure import Batch, PlantBatch, Structure
 from robustrel.uncertainty.domains import Domain
+from robustrel.uncertainty.names import check_distinct, check_name
 
 __all__ = ["StateSpaceStructure"]
 
@@ -73,21 +74,31 @@ class StateSpaceStructure(Structure):
         self._n, self._r = n, r
         self._rows = {f"z{i + 1}": (_unit_row(n, i), None) for i in range(n)}
         for name, spec in (outputs or {}).items():
+            if name in self._rows:
+                raise ModelError(f"output {name!r} is the name of a state's own response "
+                                 f"(z1 .. z{n}); give the output another name")
             self._rows[name] = self._output(name, spec)
-        names: list[str] = [*parameters]
+        check_distinct(self._rows, "output name")
+        names: list[str] = [check_name(v, "parameter name") for v in
+                            ((parameters,) if isinstance(parameters, str) else parameters)]
         specs = [self.A, self.B, self.E] + [s for row in self._rows.values() for s in row]
         for spec in specs:
-            names += list(getattr(spec, "parameter_names", ()))
+            names += [check_name(v, "parameter name")
+                      for v in getattr(spec, "parameter_names", ())]
         self._parameter_names = tuple(dict.fromkeys(names))
-        self._domains = dict(domains or {})
+        check_distinct(self._parameter_names, "parameter name")
+        self._domains = {check_name(k, "parameter name of a domain"): v
+                         for k, v in (domains or {}).items()}
         shape = dict(mode_shape_states) if mode_shape_states is not None else None
+        for label in shape or {}:
+            check_name(label, "mode-shape label", identifier=False)
+        check_distinct(shape or {}, "mode-shape label")
         if shape is not None and any(not 0 <= int(i) < n for i in shape.values()):
             raise ModelError(f"mode_shape_states must index the {n} states, got {shape}")
         self._shape = shape
 
     def _output(self, name: str, spec: Any) -> tuple[MatrixSpec, MatrixSpec | None]:
-        if not isinstance(name, str) or not name.isidentifier():
-            raise ModelError(f"output names must be identifiers, got {name!r}")
+        check_name(name, "output name")
         row, feed = spec if isinstance(spec, tuple) else (spec, None)
         row_spec, feed_spec = _row_spec(row), _row_spec(feed)
         if isinstance(row_spec, Affine) and row_spec.shape != (1, self._n):

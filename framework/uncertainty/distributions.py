@@ -19,6 +19,7 @@ import numpy as np
 from scipy import stats
 
 from robustrel.errors import ModelError
+from robustrel.uncertainty.names import check_name, printable_problem
 
 __all__ = ["deterministic", "lognormal", "marginal", "normal", "truncated_normal", "uniform"]
 
@@ -41,10 +42,15 @@ def _real(name: str, what: str, value: Any, *, finite: bool = False) -> float:
 
 
 def _unit(name: str, unit: Any) -> str:
-    """``unit`` if it is a string; a :class:`ModelError` naming the parameter otherwise."""
+    """``unit`` if it is a string that prints; a :class:`ModelError` naming the parameter
+    otherwise (or naming what is wrong with the label ``name`` itself)."""
+    check_name(name, "the distribution's name", identifier=False)
     if not isinstance(unit, str):
         raise ModelError(f"unit of {name!r} must be a string (e.g. 'kN' or 'lbf/in'), got "
                          f"{unit!r} ({type(unit).__name__})")
+    problem = printable_problem(unit, f"the unit of {name!r}")
+    if problem:
+        raise ModelError(problem)
     return unit
 
 

@@ -20,6 +20,7 @@ from scipy.optimize import brentq
 from robustrel.arrays.real_numbers import real_array
 from robustrel.errors import ModelError
 from robustrel.uncertainty.distributions import _Deterministic, _norm_parts, _x_to_z, _z_to_x
+from robustrel.uncertainty.names import check_distinct, check_name
 
 __all__ = ["Parameter", "ParameterSpace"]
 
@@ -44,8 +45,7 @@ class Parameter:
     unit: str = ""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name.isidentifier():
-            raise ModelError(f"parameter name {self.name!r} must be a Python identifier")
+        check_name(self.name, "parameter name")
         object.__setattr__(self, "unit", _unit_of(self.name, self.unit, self.distribution))
         d = self.distribution
         if isinstance(d, _Deterministic):
@@ -153,6 +153,7 @@ class ParameterSpace:
         correlation: Any = None,
     ) -> None:
         if isinstance(parameters, Mapping):
+            check_distinct([n for n in parameters if isinstance(n, str)], "parameter name")
             items = tuple(Parameter(n, d) for n, d in parameters.items())
         elif isinstance(parameters, str) or not isinstance(parameters, Iterable):
             raise ModelError(f"parameters must be a mapping name -> distribution or a sequence "
@@ -172,6 +173,7 @@ class ParameterSpace:
         dup = {n for n in names if names.count(n) > 1}
         if dup:
             raise ModelError(f"duplicate parameter names {sorted(dup)}; each name must be unique")
+        check_distinct(names, "parameter name")
         object.__setattr__(self, "parameters", items)
         object.__setattr__(self, "_names", tuple(names))
         object.__setattr__(self, "_random_names", tuple(p.name for p in items if p.is_random))
