@@ -21,6 +21,7 @@ import numpy as np
 
 from robustrel.errors import ModelError
 from robustrel.uncertainty.domains import Domain, physical_mask
+from robustrel.uncertainty.names import check_distinct, check_name
 
 __all__ = ["EvaluationCounter", "FunctionLimitState", "LimitState", "LimitStateEvaluator"]
 
@@ -384,6 +385,10 @@ class FunctionLimitState(LimitState):
             raise ModelError(f"fn must be callable, got {type(fn).__name__}")
         if isinstance(parameters, str) or not parameters:
             raise ModelError("parameters must be a non-empty sequence of parameter names")
+        for p in parameters:
+            check_name(p, "parameter name")
+        check_distinct(parameters, "parameter name")
+        check_name(name, "limit-state name", identifier=False)
         self.fn = fn
         self._names = tuple(parameters)
         self.vectorized = vectorized

@@ -33,6 +33,7 @@ from robustrel.limit_states.limit_state import (
     where_nan,
 )
 from robustrel.uncertainty.domains import probability_outside
+from robustrel.uncertainty.names import printable_problem
 from robustrel.uncertainty.parameter_space import ParameterSpace
 
 __all__ = ["ReliabilityProblem"]
@@ -73,6 +74,9 @@ class ReliabilityProblem:
     DIFFERENCE_STEP: ClassVar[float] = 1e-5
 
     def __post_init__(self) -> None:
+        problem = printable_problem(self.name, "problem name") if self.name else None
+        if problem:
+            raise ModelError(problem)
         if not isinstance(self.space, ParameterSpace):
             raise ModelError(f"space must be a ParameterSpace, got {type(self.space).__name__}")
         if not isinstance(self.limit_state, LimitState):
