@@ -17,7 +17,8 @@ from robustrel.plugin import Backend, Capabilities
 from robustrel.reports.comparison import format_rows, write_json, write_markdown
 
 FIELDS = {"controller", "limit_state", "backend", "method", "status", "probability", "beta",
-          "ci_low", "ci_high", "n_evaluations", "wall_s", "agrees", "agreement", "message"}
+          "ci_low", "ci_high", "n_evaluations", "wall_s", "agrees", "agreement", "message",
+          "nesting"}
 
 
 class Explodes(Backend):
@@ -47,27 +48,33 @@ def test_compare_keeps_every_row_and_flags_honestly(tmp_path):
     assert list(by) == ["sorm", "form", "explodes", "is", "mcs"]
     assert by["explodes"].status == "error" and "deliberately broken" in by["explodes"].message
     assert not by["explodes"].agrees
-    assert by["sorm"].agrees and by["is"].agrees and by["form"].agrees
+    # the consensus is IS's interval, the only converged sampling answer: the design-point
+    # answers are judged against it, IS itself by nothing but its own interval
+    assert by["sorm"].agrees and by["form"].agrees
+    assert by["is"].agreement == "unchecked" and not by["is"].agrees
+    lo, hi = by["is"].ci_low, by["is"].ci_high
+    assert lo <= by["sorm"].probability <= hi
     # p ~ 6e-5 is far below what 20,000 crude samples resolve: out of budget, not agreeing
     assert by["mcs"].status == "not_converged" and not by["mcs"].agrees
     assert "out of budget" in by["mcs"].message
-    # ... but its interval holds the consensus: underpowered, not a disagreement
-    lo, hi = by["mcs"].ci_low, by["mcs"].ci_high
-    assert lo <= by["sorm"].probability <= hi
+    # ... but its interval overlaps the consensus: underpowered, not a disagreement
+    assert by["mcs"].ci_low <= hi and lo <= by["mcs"].ci_high
     assert by["mcs"].agreement == "consistent but underpowered"
-    assert "holds the consensus" in by["mcs"].message
+    assert "overlaps the consensus" in by["mcs"].message
     assert by["explodes"].agreement == "failed"
-    assert {by[b].agreement for b in ("sorm", "form", "is")} == {"agrees"}
     out = tmp_path / "rows.json"
     write_json(rows, out)
     data = json.loads(out.read_text())
     assert len(data) == 5 and all(set(d) == FIELDS for d in data)
     assert data[2]["probability"] is None and data[0]["ci_low"] is None
+    assert all(d["nesting"] is None for d in data)  # no problems given: not checked
     text = format_rows(rows)
     assert "phase / stability" in text and "explodes" in text
+    assert "consensus [" in text and "the interval of is" in text
     files = write_markdown(rows, tmp_path / "report.md")
     md = (tmp_path / "report.md").read_text()
     assert "| sorm |" in md and "**failed**" in md and "consistent but underpowered" in md
+    assert "**Consensus** \\[" in md and "| unchecked |" in md
     pytest.importorskip("matplotlib")
     assert any(f.suffix == ".png" and f.stat().st_size > 1000 for f in files)
 
@@ -112,22 +119,20 @@ def test_asking_for_a_missing_capability_is_a_clear_error():
     assert res.design_points
 
 
-def test_a_sampled_answer_holding_the_consensus_is_never_marked_disagrees():
+def test_a_sampled_answer_overlapping_the_consensus_is_never_marked_disagrees():
     from robustrel.compare import agreement_class
 
-    reference = robustrel.analyze(sp.sdof_problem("lqr", "stability"), "sorm", sample_check=0)
-    p = reference.failure_probability
-    # crude Monte Carlo far short of its precision: its wide interval holds the consensus
+    evidence = robustrel.analyze(sp.sdof_problem("lqr", "stability"), "is", seed=1)
+    assert evidence.status == "converged"
+    # crude Monte Carlo far short of its precision: its wide interval overlaps the evidence's
     short = robustrel.analyze(sp.sdof_problem("lqr", "stability"), "mcs", seed=3,
                               max_samples=3000, batch_size=3000)
-    assert short.status == "not_converged" and short.ci[0] <= p <= short.ci[1]
-    assert agreement_class(short, reference)[0] == "consistent but underpowered"
-    # an interval that excludes the consensus disagrees, whatever its status
-    far = robustrel.analyze(sp.sdof_problem("phase", "stability"), "mcs", seed=3,
-                            max_samples=3000, batch_size=3000)
-    shifted = robustrel.analyze(sp.sdof_problem("lqr", "rms_displacement"), "sorm",
-                                sample_check=0)
-    assert not far.ci[0] <= shifted.failure_probability <= far.ci[1]
-    assert agreement_class(far, shifted)[0] == "disagrees"
-    assert agreement_class(reference, None) == ("disagrees", "no converged answer to compare "
-                                                              "with")
+    assert short.status == "not_converged"
+    assert short.ci[0] <= evidence.ci[1] and evidence.ci[0] <= short.ci[1]
+    assert agreement_class(short, evidence)[0] == "consistent but underpowered"
+    # an interval that misses the evidence's disagrees, whatever its status
+    shifted = robustrel.analyze(sp.sdof_problem("lqr", "rms_displacement"), "is", seed=1)
+    assert shifted.ci[0] > short.ci[1]
+    assert agreement_class(short, shifted)[0] == "disagrees"
+    # nothing to judge against: unchecked, never agrees
+    assert agreement_class(evidence, None)[0] == "unchecked"

@@ -38,7 +38,7 @@ return Array.from(document.querySelectorAll('table.comparison')).map(t => ({
 
 
 def _shown(text: str) -> float:
-    return math.inf if text == "inf" else float(text)
+    return {"∞": math.inf, "-∞": -math.inf}.get(text) or float(text)
 
 
 def _check_page(page, n_figures: int) -> None:
@@ -65,38 +65,47 @@ def _check_numbers(tables: list[dict], records: list[dict]) -> None:
 def test_a_comparison_page_in_the_browser_holds_its_json_and_never_calls_consistent_disagreeing(
         browser, tmp_path, capsys):
     # 3000 crude samples: on the rare failures (lqr stability, p = 3.6e-4, for one) they do not
-    # converge, and their interval holds SORM's answer
+    # converge, and their interval overlaps the consensus, importance sampling's interval
     out, js = tmp_path / "html", tmp_path / "rows.json"
     code = main(["compare", "spencer1994-sdof", "--controller", "all", "--limit-state", "all",
-                 "--backends", "form,sorm,mcs", "--option", "mcs.max_samples=3000",
+                 "--backends", "form,sorm,is,mcs", "--option", "mcs.max_samples=3000",
                  "--option", "mcs.batch_size=3000", "--json", str(js), "--html", str(out),
                  "--html-samples", "400"])
     assert code == 0
     page_path = out / report_filename("compare spencer1994-sdof")
     assert f"wrote {page_path}" in capsys.readouterr().out
     records = json.loads(js.read_text())
-    assert len(records) == 27
+    assert len(records) == 36
     page = browser.open(page_path)
     _check_page(page, n_figures=9 + 3)  # a distribution per case, a pole cloud per controller
     tables = page.run_js(ANSWERS_JS)
     _check_numbers(tables, records)
     shown = {(t["controller"], t["limit_state"], r["backend"]): r
              for t in tables for r in t["rows"]}
-    holding = 0
+    overlapping = 0
     for rec in records:
         row = shown[(rec["controller"], rec["limit_state"], rec["backend"])]
         assert row["agreement"] == rec["agreement"]
-        consensus = next(r["probability"] for r in records if r["backend"] == "sorm"
-                         and (r["controller"], r["limit_state"])
-                         == (rec["controller"], rec["limit_state"]))
-        if rec["ci_low"] is not None and rec["ci_low"] <= consensus <= rec["ci_high"]:
-            holding += 1
-            assert row["agreement"] != "disagrees", rec
-    assert holding >= 3
+        if rec["ci_low"] is None:
+            continue
+        # the consensus a sampled answer is judged by: the other converged sampled intervals
+        others = [(r["ci_low"], r["ci_high"]) for r in records
+                  if (r["controller"], r["limit_state"]) == (rec["controller"], rec["limit_state"])
+                  and r["backend"] != rec["backend"] and r["ci_low"] is not None
+                  and r["status"] == "converged"]
+        if not others:  # nothing but its own interval: never a verdict
+            assert row["agreement"] == "unchecked", rec
+            continue
+        lo, hi = max(o[0] for o in others), min(o[1] for o in others)
+        if rec["ci_low"] <= hi and lo <= rec["ci_high"]:
+            overlapping += 1
+            assert row["agreement"] in ("agrees", "consistent but underpowered"), rec
+    assert overlapping >= 3
     row = shown[("lqr", "stability", "mcs")]
     assert row["agreement"] == "consistent but underpowered"
-    assert "holds the consensus" in row["reason"]
+    assert "overlaps the consensus" in row["reason"]
     assert page.count("figure.pole-cloud svg") == 3
+    assert page.count("p.consensus") == 9
 
 
 def test_text_a_user_gives_is_shown_as_text(browser, tmp_path):
@@ -144,7 +153,13 @@ def test_the_active_mass_driver_report_in_the_browser(browser, tmp_path):
                  "--json", str(js), "--html", str(out), "--html-samples", "1000"]) == 0
     records = json.loads(js.read_text())
     page = browser.open(next(out.glob("*.html")))
-    _check_page(page, n_figures=7)  # 3 distributions, 3 importance bars, 1 pole cloud
+    # 3 distributions, 1 pole cloud, and the importance bars of the answers whose design points
+    # are shown: converged ones only (roof_drift's FORM answer is not: its check sample finds
+    # more failures than it says, and the page says its points are left out)
+    shown = sum(r["status"] == "converged" for r in records)
+    _check_page(page, n_figures=4 + shown)
+    missing = page.texts("section.limit-state p.meta")
+    assert sum("are not shown" in t for t in missing) == len(records) - shown
     _check_numbers(page.run_js(ANSWERS_JS), records)
     names = page.texts("table.parameters td.name")
     assert names[:3] == ["m1", "m2", "m3"] and "tau" in names

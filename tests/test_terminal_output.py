@@ -115,7 +115,9 @@ def test_comparison_of_real_backends_to_dataframe():
     rows = compare(sp.sdof_problem("lqr", "stability"), ["form", "sorm"],
                    case={"controller": "lqr"})
     frame = to_dataframe(rows)
-    assert list(frame["backend"]) == ["form", "sorm"] and frame["agrees"].all()
+    # two design-point answers and no sampled interval: nothing to judge them by
+    assert list(frame["backend"]) == ["form", "sorm"]
+    assert (frame["agreement"] == "unchecked").all() and not frame["agrees"].any()
 
 
 def test_table_wraps_long_messages_beside_the_row():

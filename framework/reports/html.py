@@ -2,10 +2,14 @@
 
 The page states the problem (structure, controllers, random parameters), the nominal closed loop
 of each controller (poles, frequencies, damping ratios, RMS responses) and, for each limit state,
-every back-end's answer with its agreement class and reason, the design points in physical
-units with their importance factors, the distribution of the response in the style of the
-paper's Figs. 4-9 with the analyses' tail points, and for stability the closed-loop pole cloud.
-A reproduction adds the paper's numbers against ours, with the reason for each gap.
+every back-end's answer with its agreement class and reason against the consensus (the
+intersection of the converged sampling answers' intervals), the nesting of its RMS and
+instability answers (a broken one shown as an error of ours), the design points of an answer
+that converged and agrees, in physical units with their importance factors, the distribution
+of the response in the style of the paper's Figs. 4-9 with the analyses' tail points, and for
+stability the closed-loop pole cloud.
+A reproduction adds the paper's numbers against ours, with the reason for each gap; an
+interrupted run says at the top how many of its analyses finished.
 
 Figures are inline SVG drawn by matplotlib; the page is rendered by Jinja2 with autoescaping,
 so no text given by a user (a parameter's or a controller's name) can become markup.  Needs the
@@ -24,14 +28,15 @@ from typing import Any
 
 import numpy as np
 
-from robustrel.compare import AGREEMENT_CLASSES, ComparisonRow
+from robustrel.compare import AGREEMENT_CLASSES, ComparisonRow, nesting_checks
 from robustrel.control.closed_loop import ClosedLoop
 from robustrel.errors import ModelError
 from robustrel.limit_states.rms import RMSResponse
 from robustrel.limit_states.stability import Stability
+from robustrel.reliability.nesting import NestingCheck
 from robustrel.reliability.problem import ReliabilityProblem
 from robustrel.reports.atomic_files import atomic_write_text
-from robustrel.reports.display import number
+from robustrel.reports.display import page_number as number
 from robustrel.reports.html_content import (
     limit_state_section,
     nominal_loop,
@@ -132,7 +137,8 @@ def _pole_cloud(loop: ClosedLoop, batch: Mapping[str, np.ndarray]) -> np.ndarray
 
 
 def _controller_section(index: int, name: str, loop: ClosedLoop, space: ParameterSpace,
-                        cases: Sequence[ReportCase], n_samples: int, seed: int) -> dict[str, Any]:
+                        cases: Sequence[ReportCase], n_samples: int, seed: int,
+                        nesting: Sequence[NestingCheck] = ()) -> dict[str, Any]:
     rms_states = [c.problem.limit_state for c in cases
                   if isinstance(c.problem.limit_state, RMSResponse)]
     density = rms_states[0].spectral_density if rms_states else 1.0
@@ -158,7 +164,7 @@ def _controller_section(index: int, name: str, loop: ClosedLoop, space: Paramete
     for k, case in enumerate(cases):
         section["limit_states"].append(limit_state_section(
             f"{section['key']}-{k}", case.limit_state, case.problem, case.rows, batch,
-            poles=poles))
+            poles=poles, nesting=nesting, label=f"{case.controller} / {case.limit_state}"))
     return section
 
 
@@ -181,7 +187,8 @@ def _reproduction_rows(records: Sequence[Any]) -> list[dict[str, Any]]:
 def build_context(*, title: str, command: str, space: ParameterSpace,
                   loops: Mapping[str, ClosedLoop], cases: Sequence[ReportCase] = (),
                   reproduction: Sequence[Any] = (), figures: Sequence[tuple[str, str]] = (),
-                  n_samples: int = DEFAULT_SAMPLES, seed: int = 0) -> dict[str, Any]:
+                  n_samples: int = DEFAULT_SAMPLES, seed: int = 0,
+                  interrupted: tuple[int, int] | None = None) -> dict[str, Any]:
     """Everything the page shows, as plain data (see :func:`write_html_report`).
 
     Parameters
@@ -200,15 +207,18 @@ def build_context(*, title: str, command: str, space: ParameterSpace,
         Further figures (the paper's).
     n_samples, seed : int
         The Monte Carlo sample of each controller's figures.
+    interrupted : (int, int), optional
+        ``(k, n)``: the run was interrupted after ``k`` of its ``n`` analyses.
     """
     from markupsafe import Markup
 
     if not loops:
         raise ModelError("a report needs at least one closed loop")
     first = next(iter(loops.values()))
+    checks = nesting_checks((c.controller, c.limit_state, c.problem, c.rows) for c in cases)
     controllers = [_controller_section(k, name, loop, space,
                                        [c for c in cases if c.controller == name],
-                                       n_samples, seed)
+                                       n_samples, seed, checks)
                    for k, (name, loop) in enumerate(loops.items())]
     for c in controllers:  # SVG markup drawn by matplotlib, which escapes its text
         for ls in c["limit_states"]:
@@ -230,7 +240,27 @@ def build_context(*, title: str, command: str, space: ParameterSpace,
                                  key=lambda t: t.startswith("other")),
             "n_gaps": sum(1 for r in reproduction
                           if r.extra.get("within_tolerance") is False),
+            "interrupted": _interrupted(interrupted),
+            "nesting_broken": [{"message": c.message, "outer": c.outer, "inner": c.inner}
+                               for c in checks if not c.holds],
+            "n_nesting": len(checks),
             "made": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+
+
+def _interrupted(interrupted: tuple[int, int] | None) -> str:
+    """The banner of an interrupted run, ``""`` for a whole one."""
+    if interrupted is None:
+        return ""
+    try:
+        k, n = (int(v) for v in interrupted)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"interrupted must be (finished, total) analyses, got "
+                         f"{interrupted!r}") from exc
+    if not 0 <= k <= n:
+        raise ModelError(f"interrupted must be (finished, total) with 0 <= finished <= total, "
+                         f"got {interrupted!r}")
+    return (f"interrupted: {k} of {n} analyses finished; the page shows those only, and the "
+            "verdicts are of the answers it holds")
 
 
 def _correlation(space: ParameterSpace) -> list[dict[str, str]]:
@@ -246,7 +276,8 @@ def _correlation(space: ParameterSpace) -> list[dict[str, str]]:
 def write_html_report(folder: str | Path, *, title: str, command: str, space: ParameterSpace,
                       loops: Mapping[str, ClosedLoop], cases: Sequence[ReportCase] = (),
                       reproduction: Sequence[Any] = (), figures: Sequence[tuple[str, str]] = (),
-                      n_samples: int = DEFAULT_SAMPLES, seed: int = 0) -> Path:
+                      n_samples: int = DEFAULT_SAMPLES, seed: int = 0,
+                      interrupted: tuple[int, int] | None = None) -> Path:
     """Write the report as one self-contained HTML page in ``folder``; returns its path.
 
     Parameters
@@ -269,6 +300,9 @@ def write_html_report(folder: str | Path, *, title: str, command: str, space: Pa
         Monte Carlo samples drawn for each controller's distribution figures and pole cloud.
     seed : int
         Their seed.
+    interrupted : (int, int), optional
+        ``(k, n)`` when the run was interrupted after ``k`` of its ``n`` analyses: the page
+        says so at the top.
     """
     import jinja2
 
@@ -276,7 +310,7 @@ def write_html_report(folder: str | Path, *, title: str, command: str, space: Pa
         raise ModelError(f"n_samples must be at least 2 for a distribution, got {n_samples}")
     context = build_context(title=title, command=command, space=space, loops=loops,
                             cases=cases, reproduction=reproduction, figures=figures,
-                            n_samples=n_samples, seed=seed)
+                            n_samples=n_samples, seed=seed, interrupted=interrupted)
     env = jinja2.Environment(loader=jinja2.PackageLoader("robustrel.reports", "templates"),
                              autoescape=True, undefined=jinja2.StrictUndefined,
                              trim_blocks=True, lstrip_blocks=True)

@@ -87,27 +87,49 @@ def distribution_svg(values: np.ndarray, tail_points: Sequence[Mapping[str, Any]
         ax.set_title(plain(title))
         bx.set_title("tail, with the analyses' points at the threshold")
         ax.legend(fontsize=7, loc="lower right" if above else "upper left")
+        for ax_ in (ax, bx):
+            _readable(ax_)
         ax.grid(alpha=0.3)
         bx.grid(alpha=0.3, which="both")
         return figure_svg(fig, prefix, title=title)
 
 
-def _window(nominal: np.ndarray, cloud: np.ndarray) -> tuple[float, float, float]:
+def _window(nominal: np.ndarray, cloud: np.ndarray, critical: np.ndarray
+            ) -> tuple[float, float, float]:
     """(left, right, top): the quarter of the nominal poles nearest the imaginary axis, and the
-    cloud's poles there."""
+    cloud's poles there; widened to hold every pole the answer depends on (``critical``: the
+    design points' critical modes) and every sample pole that crossed into the right half."""
     re = np.sort(nominal.real)[::-1]
     near = re[: max(2, (re.size + 3) // 4)]
-    left = 1.3 * min(float(near.min()), -1e-9)
+    must = np.concatenate([critical, cloud[cloud.real >= 0] if cloud.size else cloud])
+    must = must[np.isfinite(must)]
+    left = 1.3 * min(float(near.min()), float(must.real.min(initial=0.0)), -1e-9)
     inside = cloud[cloud.real >= left] if cloud.size else cloud
     right = max(0.15 * abs(left), 1.1 * float(inside.real.max()) if inside.size else 0.0)
     top = 1.1 * max(float(np.abs(nominal[nominal.real >= left].imag).max(initial=0.0)),
-                    float(np.abs(inside.imag).max(initial=0.0)), 1e-9)
+                    float(np.abs(inside.imag).max(initial=0.0)),
+                    float(np.abs(must.imag).max(initial=0.0)), 1e-9)
     return left, right, top
+
+
+def _readable(ax: Any, axes: str = "xy") -> None:
+    """Ticks a reader can read: a few on each (linear) axis of ``axes``, plain numbers without
+    an offset."""
+    from matplotlib.ticker import MaxNLocator, ScalarFormatter
+
+    for axis in [a for n, a in (("x", ax.xaxis), ("y", ax.yaxis)) if n in axes]:
+        if axis.get_scale() != "linear":
+            continue
+        axis.set_major_locator(MaxNLocator(nbins=6))
+        fmt = ScalarFormatter(useOffset=False)
+        fmt.set_powerlimits((-3, 4))
+        axis.set_major_formatter(fmt)
+    ax.tick_params(labelsize=8)
 
 
 def pole_cloud_svg(cloud: np.ndarray, nominal: np.ndarray,
                    design_points: Sequence[tuple[str, np.ndarray]], *, title: str,
-                   prefix: str) -> tuple[str, int]:
+                   prefix: str, critical: Sequence[complex] = ()) -> tuple[str, int]:
     """The closed-loop eigenvalues of the samples in the complex plane, the nominal poles and
     those at each design point; returns the SVG and how many sample poles lie off to the left.
 
@@ -123,10 +145,13 @@ def pole_cloud_svg(cloud: np.ndarray, nominal: np.ndarray,
         The title.
     prefix : str
         Unique id prefix of the figure on the page.
+    critical : sequence of complex
+        Eigenvalues the view must hold (each design point's critical mode, there and at the
+        mean); the sample poles in the right half-plane are always held.
     """
     cloud = np.asarray(cloud).ravel()[:MAX_CLOUD_POINTS]
     nominal = np.asarray(nominal).ravel()
-    left, right, top = _window(nominal, cloud)
+    left, right, top = _window(nominal, cloud, np.asarray(critical, dtype=complex).ravel())
     with new_figure(6.5, 4.6) as (fig, ax):
         ax.scatter(cloud.real, cloud.imag, s=2, color="tab:blue", alpha=0.25, lw=0,
                    rasterized=True, label="samples")
@@ -138,11 +163,26 @@ def pole_cloud_svg(cloud: np.ndarray, nominal: np.ndarray,
         ax.axvline(0.0, color="tab:red", lw=0.8)
         ax.set(xlim=(left, right), ylim=(-top, top), xlabel="Re lambda (1/s)",
                ylabel="Im lambda (rad/s)")
+        _readable(ax)
+        hz = ax.secondary_yaxis("right", functions=(lambda w: w / (2 * np.pi),
+                                                    lambda f: 2 * np.pi * f))
+        hz.set_ylabel("frequency (Hz)")
+        hz.tick_params(labelsize=8)
         ax.set_title(plain(title))
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the poles
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.16, 1.0))  # off the Hz axis
         ax.grid(alpha=0.3)
         svg = figure_svg(fig, prefix, title=title)
     return svg, int(np.count_nonzero(cloud.real < left))
+
+
+def _share(v: Any) -> float:
+    """A squared importance factor in percent, drawn within [0, 100] (NaN, not drawn, for what
+    is no finite number: the table shows it)."""
+    try:
+        x = 100.0 * float(v)
+    except (TypeError, ValueError, OverflowError):
+        return float("nan")
+    return min(max(x, 0.0), 100.0) if np.isfinite(x) else float("nan")
 
 
 def importance_svg(groups: Sequence[tuple[str, Mapping[str, float]]], *, title: str,
@@ -164,12 +204,13 @@ def importance_svg(groups: Sequence[tuple[str, Mapping[str, float]]], *, title: 
     with new_figure(5.0, size) as (fig, ax):
         y = np.arange(len(names))
         for k, (label, imp) in enumerate(groups):
-            vals = [100.0 * float(imp.get(n, 0.0)) for n in names]
+            vals = [_share(imp.get(n, 0.0)) for n in names]
             ax.barh(y + (k - (len(groups) - 1) / 2) * height, vals, height=height,
                     color=f"C{k % 10}", label=plain(label))
         ax.set_yticks(y, [plain(n) for n in names])
         ax.invert_yaxis()
         ax.set(xlabel="squared importance factor (%)", xlim=(0, 100))
+        _readable(ax, "x")
         ax.set_title(plain(title))
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # off the bars
         ax.grid(alpha=0.3, axis="x")
