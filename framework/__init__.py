@@ -15,6 +15,12 @@ the implementation and may change.
 
 from __future__ import annotations
 
+# first, before the heavy imports: on the command line, Ctrl-C while robustrel is still
+# importing gives one line and exit status 130 (nothing happens in a program importing it)
+from robustrel.cli.interrupts import guard_start as _guard_start
+
+_guard_start()
+
 from robustrel.control.closed_loop import ClosedLoop, ClosedLoopMatrices
 from robustrel.control.controllers import Controller, LTIController, StaticGain
 from robustrel.control.delay import Delay

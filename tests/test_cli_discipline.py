@@ -396,16 +396,25 @@ def test_sigint_during_compare_writes_the_finished_rows_and_exits_130(tmp_path, 
                                                                       test_backends):
     out = tmp_path / "out.json"
     out.write_text('"old"')
+    page = tmp_path / "page"
     code = main(["compare", *CASE, "--backends", "form,interrupter_test,sorm",
-                 "--json", str(out), "--timeout", "60"])
+                 "--json", str(out), "--timeout", "60", "--html", str(page),
+                 "--html-samples", "20"])
     assert code == 130
-    err = capsys.readouterr().err
-    assert "robustrel: error: interrupted; kept the 1 finished row" in err
+    std = capsys.readouterr()
+    err = std.err
+    assert ("robustrel: error: interrupted: 1 of 3 analyses finished; what finished is printed "
+            "and written") in err
     assert len(err.strip().splitlines()) == 2  # the 'comparing' line and the error
+    assert std.out.splitlines()[0] == "interrupted: 1 of 3 analyses"
     rows = json.loads(out.read_text())
     assert [r["backend"] for r in rows] == ["form", "interrupter_test"]
     assert rows[0]["status"] == "converged"
     assert rows[1]["status"] == "error" and "interrupted" in rows[1]["message"]
+    assert {r["interrupted"] for r in rows} == {"interrupted: 1 of 3 analyses"}
+    (html,) = page.glob("*.html")  # the page says so too
+    assert "interrupted: 1 of 3 analyses" in html.read_text()
+    assert f"wrote {html}" in std.out
     assert not multiprocessing.active_children()
 
 

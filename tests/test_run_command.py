@@ -77,8 +77,8 @@ def test_run_prints_one_table_per_limit_state_and_writes_json(run_file, tmp_path
     assert text.index("== stability ==") < text.index("== rms_control ==")
     header = [ln for ln in text.splitlines() if ln.startswith("controller")]
     assert len(header) == 2
-    assert header[0].split() == ["controller", "backend", "p", "beta", "status", "evaluations",
-                                 "time_s"]
+    assert header[0].split() == ["controller", "backend", "p", "beta", "95%", "interval",
+                                 "status", "evaluations", "time_s"]
     assert "4 analyses in" in text and f"wrote {out}" in text
     rows = json.loads(out.read_text())
     assert [(r["limit_state"], r["backend"]) for r in rows] == [
@@ -103,6 +103,8 @@ def test_backends_replace_the_files(run_file, capsys, analyses):
 
 @pytest.mark.parametrize("args, words", [
     (["--backends", "form,nope"], "unknown method 'nope'"),
+    (["--option", "form.bogus=1"], "back-end 'form' rejects its options (bogus=1)"),
+    (["--option", "mcs.batch_size=-3"], "back-end 'mcs' rejects its options (batch_size=-3)"),
     (["--backends", " , "], "--backends lists no back-end"),
     (["--json", "/no/such/folder/out.json"], "--json /no/such/folder/out.json"),
 ])
@@ -114,10 +116,10 @@ def test_input_errors_are_one_line_before_anything_is_computed(run_file, capsys,
     assert analyses == []
 
 
-def test_a_missing_file_is_one_line_and_exit_1(tmp_path, capsys):
-    assert main(["run", str(tmp_path / "absent.toml")]) == 1
+def test_a_missing_file_is_a_wrong_input_one_line_and_exit_2(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "absent.toml")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "absent.toml" in err[0]
+    assert len(err) == 1 and "absent.toml" in err[0] and "cannot read the problem file" in err[0]
 
 
 def test_an_interrupt_keeps_the_finished_rows(run_file, tmp_path, capsys, monkeypatch):
@@ -134,10 +136,15 @@ def test_an_interrupt_keeps_the_finished_rows(run_file, tmp_path, capsys, monkey
 
     monkeypatch.setattr(_backend.Backend, "analyze", interrupted)
     assert main(["run", str(run_file), "--json", str(out)]) == 130
-    err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["robustrel: error: interrupted; kept the 1 finished analysis"]
+    std = capsys.readouterr()
+    assert std.err.strip().splitlines() == [
+        "robustrel: error: interrupted: 1 of 4 analyses finished; what finished is printed and "
+        "written"]
+    assert std.out.splitlines()[0] == "interrupted: 1 of 4 analyses"  # the top of the output
     rows = json.loads(out.read_text())
     assert [r["backend"] for r in rows] == ["form"]
+    assert rows[0]["interrupted"] == "interrupted: 1 of 4 analyses"
+    assert next(iter(rows[0])) == "interrupted" and "incomplete" not in rows[0]
 
 
 def test_a_failing_analysis_costs_only_its_row(run_file, capsys, monkeypatch):
@@ -149,10 +156,12 @@ def test_a_failing_analysis_costs_only_its_row(run_file, capsys, monkeypatch):
         return real(self, problem, seed=seed)
 
     monkeypatch.setattr(_backend.Backend, "analyze", failing)
-    assert main(["run", str(run_file)]) == 0
-    out = capsys.readouterr().out
+    assert main(["run", str(run_file)]) == 1  # some analysis failed
+    out, err = capsys.readouterr()
     assert out.count("note: lqr/mcs: the sampler broke") == 2
     assert "error" in out
+    assert err.strip().splitlines() == ["robustrel: error: 2 of 4 analyses failed; the rows say "
+                                        "why"]
 
 
 def test_the_progress_hook_is_silent_off_a_terminal(capsys):

@@ -1,22 +1,87 @@
 """The HTML pages of the commands: what ``run``, ``compare`` and ``reproduce`` hand to
-:func:`robustrel.reports.html.write_html_report`."""
+:func:`robustrel.reports.html.write_html_report`, and where the page goes.
+
+A page is named by :func:`~robustrel.reports.atomic_files.output_name` from its title (unique to
+the title), checked before the first analysis (:func:`check_page`), and written complete in a
+temporary folder beside its place, then renamed onto it (through a symbolic link to its target,
+keeping an existing page's mode).
+"""
 
 from __future__ import annotations
 
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from robustrel.compare import ComparisonRow, judge
-from robustrel.reports.html import ReportCase, write_html_report
+from robustrel.errors import ModelError
+from robustrel.reports import html
+from robustrel.reports.atomic_files import (
+    NAME_MAX,
+    atomic_replace,
+    check_name_length,
+    output_name,
+    write_target,
+)
+from robustrel.reports.html import ReportCase
 
-__all__ = ["compare_report", "reproduce_report", "run_report"]
+__all__ = ["check_page", "compare_report", "page_path", "reproduce_report", "run_report"]
+
+
+def page_path(folder: str, title: str) -> Path:
+    """Where the page of ``title`` goes in ``folder``.
+
+    Parameters
+    ----------
+    folder : str
+        The ``--html`` folder.
+    title : str
+        The page's title (``"run amd-building"``).
+    """
+    return Path(folder) / output_name(title)
+
+
+def check_page(folder: str, title: str) -> Path:
+    """Refuse, before the first analysis, a page that could not be written; returns its path.
+
+    Parameters
+    ----------
+    folder : str
+        The ``--html`` folder (itself already checked).
+    title : str
+        The page's title.
+
+    Raises
+    ------
+    ModelError
+        If the title is too long to name the page's file.
+    """
+    existing = Path(folder) if Path(folder).is_dir() else Path(folder).resolve().parent
+    name_of = getattr(html, "report_filename", output_name)
+    drawn = name_of(title)  # the name the writer gives the page it draws
+    if len(drawn.encode()) > NAME_MAX or len(output_name(title).encode()) > NAME_MAX:
+        raise ModelError(f"--html {folder}: the page's title ({len(title)} characters: "
+                         f"{title[:40]!r}...) is too long to name its file; give the study a "
+                         "shorter title (a problem file's 'title')")
+    check_name_length(existing, drawn, f"--html {folder}")
+    return page_path(folder, title)
+
+
+def _publish(folder: str, title: str, draw: Callable[[str], Path]) -> Path:
+    """Let ``draw`` write the page into a temporary folder inside ``folder``, then rename it to
+    its unique name: a reader sees the old page or the whole new one."""
+    target = page_path(folder, title)
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    beside = write_target(target).parent  # a link's target's folder: one file system
+    with tempfile.TemporaryDirectory(dir=beside, prefix=".robustrel-page-") as tmp:
+        atomic_replace(draw(tmp), target)
+    return target
 
 
 def run_report(pf: Any, rows: Sequence[Any], folder: str, *, command: str,
-               n_samples: int) -> Path:
+               n_samples: int, interrupted: tuple[int, int] | None = None) -> Path:
     """The page of a problem file's run: every case of the file, its analyses classed.
 
     Parameters
@@ -31,6 +96,8 @@ def run_report(pf: Any, rows: Sequence[Any], folder: str, *, command: str,
         The command line.
     n_samples : int
         Monte Carlo samples of each controller's figures.
+    interrupted : (int, int), optional
+        ``(k, n)`` after an interrupt: ``k`` of the ``n`` analyses finished.
     """
     cases = []
     for (controller, limit_state), problem in pf.problems.items():
@@ -47,39 +114,55 @@ def run_report(pf: Any, rows: Sequence[Any], folder: str, *, command: str,
             message="; ".join(m for m in (errors[row.backend].error, row.message) if m))
             for row in judged]
         cases.append(ReportCase(controller, limit_state, problem, tuple(judged)))
-    return write_html_report(folder, title=f"run {pf.title}", command=command, space=pf.space,
-                             loops=pf.loops, cases=cases, n_samples=n_samples, seed=pf.seed)
+    title = f"run {pf.title}"
+    return _publish(folder, title, lambda tmp: html.write_html_report(
+        tmp, title=title, command=command, space=pf.space, loops=pf.loops, cases=cases,
+        n_samples=n_samples, seed=pf.seed, interrupted=interrupted))
 
 
-def compare_report(rows: Sequence[ComparisonRow], problems: dict[tuple[str, str], Any],
+def compare_report(rows: Sequence[ComparisonRow], problems: Mapping[tuple[str, str], Any],
                    folder: str, *, example: str, command: str, n_samples: int,
-                   seed: int) -> Path:
-    """The page of a comparison on a built-in example.
+                   seed: int, space: Any = None, loops: Mapping[str, Any] | None = None,
+                   interrupted: tuple[int, int] | None = None) -> Path:
+    """The page of a comparison, on a built-in example or on a problem file's problems.
 
     Parameters
     ----------
     rows : sequence of ComparisonRow
         The comparison's rows (those finished, after an interrupt).
     problems : mapping (controller, limit state) -> ReliabilityProblem
-        The problems compared.
+        The problems compared (each controller's loop is its limit state's).
     folder : str
         Where the page goes.
     example, command : str
-        The example's and the command's names.
+        The study's name (the example's, or the problem file's title) and the command line.
     n_samples, seed : int
         The Monte Carlo sample of each controller's figures.
+    space : ParameterSpace, optional
+        The random parameters (the SDOF example's by default).
+    loops : mapping name -> ClosedLoop, optional
+        The controllers' closed loops (by default each problem's limit state's).
+    interrupted : (int, int), optional
+        ``(k, n)`` after an interrupt: ``k`` of the ``n`` analyses finished.
     """
-    from robustrel.paper import spencer1994 as sp
+    if space is None:
+        from robustrel.paper import spencer1994 as sp
+
+        space = sp.sdof_space()
     cases = []
     for (c, ls), problem in problems.items():
         mine = tuple(r for r in rows if (r.case.get("controller"), r.case.get("limit_state"))
                      == (c, ls))
         if mine:
             cases.append(ReportCase(c, ls, problem, mine))
-    loops = {c: p.limit_state.loop for (c, _), p in problems.items()}  # a controller's own
-    return write_html_report(folder, title=f"compare {example}", command=command,
-                             space=sp.sdof_space(), loops=loops, cases=cases,
-                             n_samples=n_samples, seed=seed)
+    if loops is None:
+        loops = {c: p.limit_state.loop for (c, _), p in problems.items()}  # a controller's own
+    else:
+        loops = {c: loops[c] for c in dict.fromkeys(c for c, _ in problems)}
+    title = f"compare {example}"
+    return _publish(folder, title, lambda tmp: html.write_html_report(
+        tmp, title=title, command=command, space=space, loops=loops, cases=cases,
+        n_samples=n_samples, seed=seed, interrupted=interrupted))
 
 
 def _paper_figures(example: str) -> list[tuple[str, str]]:
@@ -124,6 +207,8 @@ def reproduce_report(example: str, records: Sequence[Any], folder: str, *, comma
     else:
         space = sp.threedof_space()
         loops = {c: sp.threedof_loop(c) for c in sp.THREEDOF_CONTROLLERS}
-    return write_html_report(folder, title=f"reproduce {example} ({method})", command=command,
-                             space=space, loops=loops, reproduction=records,
-                             figures=_paper_figures(example))
+    title = f"reproduce {example} ({method})"
+    figures = _paper_figures(example)
+    return _publish(folder, title, lambda tmp: html.write_html_report(
+        tmp, title=title, command=command, space=space, loops=loops, reproduction=records,
+        figures=figures))

@@ -13,14 +13,28 @@ import json
 import math
 import re
 from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
 from typing import Any, NoReturn
 
 from robustrel.errors import RobustrelError
 
-__all__ = ["DEFAULT_TIMEOUT_S", "UsageError", "backend_options", "build_parser", "version"]
+__all__ = ["BUILT_IN_EXAMPLES", "DEFAULT_TIMEOUT_S", "EXIT_STATUS", "UsageError",
+           "backend_options", "build_parser", "version"]
 
 #: Default deadline of each back-end in ``compare``, seconds.
 DEFAULT_TIMEOUT_S = 600.0
+#: The built-in examples ``compare`` runs without a problem file.
+BUILT_IN_EXAMPLES = ("spencer1994-sdof",)
+#: The exit status of every command, as ``--help`` shows it (and docs/reference/cli.md).
+EXIT_STATUS = """\
+exit status:
+  0    every analysis answered and every file was written
+  1    an analysis failed (an error, or the status 'failed'), or a report could not be
+       written; every analysis that finished is written (--json first)
+  2    a wrong input (an argument, a back-end or its option, an output path or name, a
+       problem file): said on one line before anything is run or written
+  130  interrupted (Ctrl-C): what finished is written and marked 'interrupted: k of n
+       analyses'"""
 
 
 class UsageError(RobustrelError, ValueError):
@@ -73,6 +87,16 @@ def _timeout(text: str) -> float:
             f"--timeout must be a positive number of seconds, got {text}; give a finite "
             f"deadline for each back-end, e.g. --timeout 3600 (default {DEFAULT_TIMEOUT_S:g})")
     return value
+
+
+def _study(text: str) -> str:
+    """``compare``'s study: a built-in example's name, or a problem file that exists."""
+    if text in BUILT_IN_EXAMPLES or Path(text).is_file():
+        return text
+    raise argparse.ArgumentTypeError(
+        f"{text!r} is neither a built-in example ({', '.join(BUILT_IN_EXAMPLES)}) nor a "
+        "problem file that exists; give one, e.g. robustrel compare spencer1994-sdof or "
+        "robustrel compare examples/amd_building.toml")
 
 
 def _backend_option(text: str) -> tuple[str, str, object]:
@@ -134,7 +158,8 @@ def _html_arguments(p: argparse.ArgumentParser, *, samples: bool = True) -> None
 
 
 def _reproduce_command(sub: Any) -> argparse.ArgumentParser:
-    r = sub.add_parser("reproduce", help="recompute a paper example next to the published values")
+    r = sub.add_parser("reproduce", help="recompute a paper example next to the published values",
+                       epilog=EXIT_STATUS, formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("example", choices=["spencer1994-sdof", "spencer1994-3dof"])
     r.add_argument("--json", metavar="FILE", help="write one JSON record per number")
     r.add_argument("--method", default="sorm", help="back-end for the tables (default: sorm)")
@@ -145,13 +170,20 @@ def _reproduce_command(sub: Any) -> argparse.ArgumentParser:
 
 
 def _compare_command(sub: Any) -> argparse.ArgumentParser:
-    c = sub.add_parser("compare", help="answer one problem with every back-end, side by side")
-    c.add_argument("example", choices=["spencer1994-sdof"])
-    c.add_argument("--controller", default="all", choices=["all", "lqr", "phase", "kalman"])
+    c = sub.add_parser("compare", help="answer one problem with every back-end, side by side",
+                       epilog=EXIT_STATUS, formatter_class=argparse.RawDescriptionHelpFormatter)
+    c.add_argument("example", metavar="EXAMPLE_OR_FILE", type=_study,
+                   help="a built-in example (spencer1994-sdof) or a problem file (FILE.toml, "
+                        "see docs/problem-files.md)")
+    c.add_argument("--controller", default="all",
+                   help="one controller, or all (default); spencer1994-sdof has lqr, phase, "
+                        "kalman, a problem file its own")
     c.add_argument("--limit-state", default="all",
-                   choices=["all", "stability", "rms_displacement", "rms_control"])
+                   help="one limit state, or all (default); spencer1994-sdof has stability, "
+                        "rms_displacement, rms_control, a problem file its own")
     c.add_argument("--backends", help="comma-separated back-end names (default: all registered)")
-    _backend_arguments(c, seed_default=0, seed_default_text="0")
+    _backend_arguments(c, seed_default=None,
+                       seed_default_text="0, or the problem file's seed")
     c.add_argument("--timeout", type=_timeout, default=DEFAULT_TIMEOUT_S, metavar="SECONDS",
                    help="deadline of each back-end, run in its own worker process "
                         f"(default: {DEFAULT_TIMEOUT_S:g})")
@@ -164,7 +196,8 @@ def _compare_command(sub: Any) -> argparse.ArgumentParser:
 
 def _run_command(sub: Any) -> argparse.ArgumentParser:
     f = sub.add_parser("run", help="run a problem file: every controller, limit state and "
-                                   "back-end it states")
+                                   "back-end it states",
+                       epilog=EXIT_STATUS, formatter_class=argparse.RawDescriptionHelpFormatter)
     f.add_argument("file", help="the problem file (see docs/problem-files.md)")
     f.add_argument("--json", metavar="OUT", help="write one JSON record per analysis")
     f.add_argument("--backends", help="comma-separated back-end names replacing the file's "
@@ -186,7 +219,8 @@ def build_parser(commands: Mapping[str, Callable[[argparse.Namespace], int]]
         ``run``), set as the parsed arguments' ``func``.
     """
     p = _Parser(prog="robustrel", description=(
-        "Reliability-based robustness of controlled structures (Spencer et al. 1994)."))
+        "Reliability-based robustness of controlled structures (Spencer et al. 1994)."),
+        epilog=EXIT_STATUS, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"%(prog)s {version()}",
                    help="print robustrel's version and exit")
     p.add_argument("--traceback", action="store_true",

@@ -1,14 +1,17 @@
 """Running a problem file: every (controller, limit state) with every back-end, one row each.
 
 The steps show a progress bar on standard error in a terminal
-(:mod:`robustrel.reliability.progress`);
-an analysis that raises costs only its own row, which carries the error.  The rows print as one
-table per limit state and serialise to JSON with the whole result of each analysis.
+(:mod:`robustrel.reliability.progress`); an analysis that raises (whatever it raises) costs
+only its own row, which carries the error.  The rows print as one table per limit state (a
+sampling answer with its 95 % interval, every name escaped for the terminal, every note whole,
+wrapped) and serialise to JSON with the whole result of each analysis.
 """
 
 from __future__ import annotations
 
 import math
+import shutil
+import textwrap
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -17,13 +20,16 @@ from typing import Any
 from robustrel.errors import AnalysisError, RobustrelError
 from robustrel.reliability.backend import Backend
 from robustrel.reliability.problem import ReliabilityProblem
-from robustrel.reliability.progress import progress
+from robustrel.reliability.progress import progress, terminal_text
 from robustrel.reliability.records import jsonable
 from robustrel.reliability.results import ReliabilityResult
 
 __all__ = ["RunRow", "format_run", "iter_run"]
 
-_COLUMNS = ("controller", "backend", "p", "beta", "status", "evaluations", "time_s")
+_COLUMNS = ("controller", "backend", "p", "beta", "95% interval", "status", "evaluations",
+            "time_s")
+#: Narrowest width a note is wrapped to, however narrow the terminal.
+MIN_NOTE_WIDTH = 40
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,11 @@ class RunRow:
         """The result's status, or ``"error"``."""
         return "error" if self.error or self.result is None else self.result.status
 
+    @property
+    def answered(self) -> bool:
+        """Whether the analysis gave an answer (its status neither ``error`` nor ``failed``)."""
+        return self.status not in ("error", "failed")
+
     def to_dict(self) -> dict[str, Any]:
         """JSON record: the case, the answer in brief, and the whole result."""
         r = self.result
@@ -78,6 +89,9 @@ def _analyze(problem: ReliabilityProblem, case: tuple[str, str], name: str, back
     except RobustrelError as exc:
         return RunRow(*case, name, None, error=" ".join(str(exc).split()),
                       wall_s=time.perf_counter() - t0)
+    except Exception as exc:  # a broken back-end costs only its own row, named
+        return RunRow(*case, name, None, error=f"{type(exc).__name__}: "
+                      + " ".join(str(exc).split()), wall_s=time.perf_counter() - t0)
 
 
 def iter_run(problems: Mapping[tuple[str, str], ReliabilityProblem],
@@ -102,7 +116,7 @@ def iter_run(problems: Mapping[tuple[str, str], ReliabilityProblem],
     steps = [(case, name) for case in problems for name in backends]
     with progress(len(steps), "robustrel run", unit="analysis") as bar:
         for case, name in steps:
-            bar.describe(f"{case[1]} / {case[0]} / {name}")
+            bar.describe(f"{case[1]} / {case[0]} / {name}")  # escaped by the bar
             yield _analyze(problems[case], case, name, backends[name], seed)
             bar.update(1)
 
@@ -111,35 +125,54 @@ def _number(v: float, fmt: str) -> str:
     return format(v, fmt) if math.isfinite(v) else str(v)
 
 
+def _interval(r: ReliabilityResult) -> str:
+    """A sampling answer's 95 % interval, ``-`` for an answer without one."""
+    if r.ci is None:
+        return "-"
+    return f"[{_number(r.ci[0], '.3e')}, {_number(r.ci[1], '.3e')}]"
+
+
 def _cells(row: RunRow) -> list[str]:
     r = row.result
+    names = [terminal_text(row.controller), terminal_text(row.backend)]
     if r is None:
-        return [row.controller, row.backend, "-", "-", row.status, "-", f"{row.wall_s:.2f}"]
-    return [row.controller, row.backend, _number(r.failure_probability, ".4e"),
-            _number(r.beta, ".4f"), row.status, str(r.n_evaluations), f"{row.wall_s:.2f}"]
+        return [*names, "-", "-", "-", row.status, "-", f"{row.wall_s:.2f}"]
+    return [*names, _number(r.failure_probability, ".4e"), _number(r.beta, ".4f"),
+            _interval(r), row.status, str(r.n_evaluations), f"{row.wall_s:.2f}"]
 
 
-def format_run(rows: Sequence[RunRow], *, message_width: int = 100) -> str:
-    """One table per limit state: controller, back-end, p, beta, status, evaluations, time.
+def _note(row: RunRow, width: int) -> list[str]:
+    """The row's error or its result's messages, whole, wrapped to ``width`` (a longer word on
+    a line of its own), the lines after the first indented."""
+    r = row.result
+    why = row.error or ("; ".join(r.messages) if r is not None and not r.ok else "")
+    if not why:
+        return []
+    text = terminal_text(f"note: {row.controller}/{row.backend}: {why}")
+    return textwrap.wrap(text, max(width, MIN_NOTE_WIDTH), subsequent_indent="    ",
+                         break_long_words=False, break_on_hyphens=False)
+
+
+def format_run(rows: Sequence[RunRow], *, width: int | None = None) -> str:
+    """One table per limit state: controller, back-end, p, beta, the 95 % interval of a
+    sampling answer, status, evaluations, time; then each row's note, whole.
 
     Parameters
     ----------
     rows : sequence of RunRow
         The rows of a run.
-    message_width : int
-        Width at which an error or a message is cut.
+    width : int, optional
+        Width the notes wrap at (the terminal's by default); nothing is cut.
     """
+    width = shutil.get_terminal_size().columns if width is None else int(width)
     out: list[str] = []
     for ls in dict.fromkeys(r.limit_state for r in rows):
         group = [r for r in rows if r.limit_state == ls]
         table = [list(_COLUMNS)] + [_cells(r) for r in group]
         widths = [max(len(t[i]) for t in table) for i in range(len(_COLUMNS))]
-        out.append(f"\n== {ls} ==")
+        out.append(f"\n== {terminal_text(ls)} ==")
         out += ["  ".join(c.ljust(w) for c, w in zip(t, widths, strict=True)).rstrip()
                 for t in table]
         for r in group:
-            why = r.error or ("; ".join(r.result.messages) if r.result and not r.result.ok
-                              else "")
-            if why:
-                out.append(f"note: {r.controller}/{r.backend}: {why[:message_width]}")
+            out += _note(r, width)
     return "\n".join(out).lstrip("\n")

@@ -1,23 +1,32 @@
 """Run one back-end's analysis in a worker process with a deadline.
 
 The worker is forked (the problem and the back-end are inherited, not pickled) and sends its
-answer back over a pipe as the JSON text of the result (:meth:`ReliabilityResult.to_json`).  A
-worker that hangs is killed at the deadline; one that crashes, dies by a signal, raises or
-returns something that is not a result becomes an :class:`~robustrel.errors.AnalysisError`
-that says which and names the back-end.  Only that back-end's answer is lost.
+answer back over a pipe pickled, so that it arrives as it was computed: every type kept (an
+infinite importance factor stays the float ``inf``, a tuple a tuple, a string a string), its
+arrays read-only and its mappings read-only as the result made them.  The worker checks first
+that the result can be written as JSON (:meth:`ReliabilityResult.to_json`), as every output
+of the command line will write it.  A worker that hangs is killed at the deadline; one that
+crashes, dies by a signal, raises or returns something that is not a result becomes an
+:class:`~robustrel.errors.AnalysisError` that says which and names the back-end.  Only that
+back-end's answer is lost.
 """
 
 from __future__ import annotations
 
 import contextlib
+import io
 import multiprocessing
 import numbers
 import os
+import pickle
 import signal
 import sys
 import time
 from multiprocessing.connection import Connection
+from types import MappingProxyType
 from typing import Any
+
+import numpy as np
 
 from robustrel.errors import AnalysisError
 from robustrel.reliability.results import ReliabilityResult
@@ -52,8 +61,58 @@ class WorkerError(AnalysisError):
         self.error_type = error_type
 
 
+def _mapping_proxy(items: dict[Any, Any]) -> MappingProxyType[Any, Any]:
+    """A read-only mapping again, on the parent's side of the pipe."""
+    return MappingProxyType(items)
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    """A read-only array again, on the parent's side of the pipe."""
+    array.setflags(write=False)
+    return array
+
+
+class _ResultPickler(pickle.Pickler):
+    """A pickler of results: the read-only mappings (``mappingproxy``, which :mod:`pickle`
+    refuses) and read-only arrays of the frozen records come back read-only."""
+
+    def reducer_override(self, obj: Any) -> Any:
+        if isinstance(obj, MappingProxyType):
+            return _mapping_proxy, (dict(obj),)
+        if isinstance(obj, np.ndarray) and not obj.flags.writeable:
+            return _read_only, (np.array(obj),)  # the copy is writable: pickled as usual
+        return NotImplemented
+
+
+def _dumps_result(result: ReliabilityResult) -> bytes:
+    """``result`` pickled whole, its types kept (:func:`_loads_result` reads it back).
+
+    Parameters
+    ----------
+    result : ReliabilityResult
+        The answer.
+    """
+    buffer = io.BytesIO()
+    _ResultPickler(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump(result)
+    return buffer.getvalue()
+
+
+def _loads_result(data: bytes) -> ReliabilityResult:
+    """The result :func:`_dumps_result` pickled (a :class:`WorkerError` for anything else).
+
+    Parameters
+    ----------
+    data : bytes
+        What the worker sent.
+    """
+    result = pickle.loads(data)  # our own forked worker's bytes
+    if not isinstance(result, ReliabilityResult):
+        raise TypeError(f"got {type(result).__name__}, not a ReliabilityResult")
+    return result
+
+
 def _payload(backend: Any, problem: Any, seed: int | None) -> dict[str, Any]:
-    """The analysis, run in the worker, as a picklable message of plain strings."""
+    """The analysis, run in the worker, as a picklable message of strings and bytes."""
     try:
         result = backend.analyze(problem, seed=seed)
         if not isinstance(result, ReliabilityResult):
@@ -62,21 +121,31 @@ def _payload(backend: Any, problem: Any, seed: int | None) -> dict[str, Any]:
     except Exception as exc:
         return _raised(exc)
     try:
-        return {"kind": "result", "json": result.to_json()}
+        result.to_json()  # what every output writes: checked here, where it is made
     except Exception as exc:
         return {"kind": "bad_result", "message": "returned a result that cannot be sent back as "
                 f"JSON ({type(exc).__name__}: {exc}); keep its diagnostics JSON-serialisable"}
+    try:
+        return {"kind": "result", "pickle": _dumps_result(result)}
+    except Exception as exc:
+        return {"kind": "bad_result", "message": "returned a result that cannot be sent back "
+                f"from its worker ({type(exc).__name__}: {exc}); keep its diagnostics plain "
+                "values"}
 
 
 def _raised(exc: BaseException) -> dict[str, Any]:
     """The message of an exception raised in the worker, with its partial result if any."""
     try:
         partial = getattr(exc, "result", None)
-        partial_json = partial.to_json() if isinstance(partial, ReliabilityResult) else None
+        if isinstance(partial, ReliabilityResult):
+            partial.to_json()  # a partial result is written as JSON as well
+            sent = _dumps_result(partial)
+        else:
+            sent = None
     except Exception:
-        partial_json = None
+        sent = None
     return {"kind": "raised", "type": type(exc).__name__, "message": str(exc),
-            "partial": partial_json}
+            "partial": sent}
 
 
 def _worker(conn: Connection, backend: Any, problem: Any, seed: int | None) -> None:
@@ -199,7 +268,7 @@ def _decode(message: dict[str, Any], name: str) -> ReliabilityResult:
     kind = message.get("kind")
     if kind == "result":
         try:
-            return ReliabilityResult.from_json(message["json"])
+            return _loads_result(message["pickle"])
         except Exception as exc:
             raise WorkerError(f"back-end {name!r} returned an invalid result: "
                               f"{type(exc).__name__}: {exc}", kind="bad_result") from None
@@ -208,7 +277,7 @@ def _decode(message: dict[str, Any], name: str) -> ReliabilityResult:
         result = None
         if partial is not None:
             with contextlib.suppress(Exception):
-                result = ReliabilityResult.from_json(partial)
+                result = _loads_result(partial)
         raise WorkerError(message.get("message", ""), kind="raised",
                           error_type=message.get("type", "Exception"), result=result)
     raise WorkerError(f"back-end {name!r} {message.get('message', 'sent no result')}",

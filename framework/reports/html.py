@@ -19,7 +19,6 @@ extra ``html`` (Jinja2 and matplotlib).
 from __future__ import annotations
 
 import math
-import re
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -35,7 +34,7 @@ from robustrel.limit_states.rms import RMSResponse
 from robustrel.limit_states.stability import Stability
 from robustrel.reliability.nesting import NestingCheck
 from robustrel.reliability.problem import ReliabilityProblem
-from robustrel.reports.atomic_files import atomic_write_text
+from robustrel.reports.atomic_files import atomic_write_text, output_name
 from robustrel.reports.display import page_number as number
 from robustrel.reports.html_content import (
     limit_state_section,
@@ -89,14 +88,16 @@ def check_html_dependencies() -> None:
 
 
 def report_filename(title: str) -> str:
-    """The page's file name: the title with every run of other characters made ``-``.
+    """The page's file name: the title's slug, unique to the title
+    (:func:`robustrel.reports.atomic_files.output_name`: a plain title keeps its slug, any
+    other gets a hash of itself, so two titles never share a page).
 
     Parameters
     ----------
     title : str
         The report's title, e.g. ``"compare spencer1994-sdof"``.
     """
-    return re.sub(r"[^A-Za-z0-9_.]+", "-", title).strip("-.") + ".html"
+    return output_name(title)
 
 
 def _density_text(density: Any) -> str:
