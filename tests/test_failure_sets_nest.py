@@ -70,3 +70,16 @@ def test_a_pair_whose_probabilities_do_not_nest_is_flagged(kalman):
     assert "error of the analysis" in bad.message
     other_loop = robustrel.Stability(sp.sdof_loop("lqr"))
     assert check_nesting([("rms", rms, low), ("stability", other_loop, stab)]) == []
+
+
+def test_run_checks_that_each_rms_answer_holds_its_loops_instability(capsys):
+    from pathlib import Path
+
+    from robustrel.cli import main
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "spencer1994_sdof.toml"
+    assert main(["run", str(example), "--backends", "form"]) == 0
+    out = capsys.readouterr().out
+    # two RMS limit states for each of three controllers, each against its loop's stability
+    assert "nesting: 6 of 6 pairs hold P(RMS > target) >= P(instability)" in out
+    assert "ERROR (ours)" not in out

@@ -243,7 +243,7 @@ def run_command(args: argparse.Namespace) -> int:
         The parsed arguments.
     """
     from robustrel.cli.html_pages import check_page, run_report
-    from robustrel.problem_files.run import format_run, iter_run
+    from robustrel.problem_files.run import format_run, iter_run, nesting_lines
 
     plan = OutputPlan(files={"--json": args.json}, folders={"--html": args.html},
                       examples={"--json": "run.json"}, inputs=(args.file,))
@@ -275,7 +275,7 @@ def run_command(args: argparse.Namespace) -> int:
                     interrupted=f"interrupted: {progress_text(len(rows), planned)}"
                     if stopped else "",
                     failed=_failed_text([r.status for r in rows]))
-    ending.lines += ([format_run(rows)] if rows else []) + [
+    ending.lines += ([format_run(rows), *nesting_lines(rows, pf.problems)] if rows else []) + [
         f"\n{analyses(len(rows))} in {time.perf_counter() - t0:.1f} s"]
     if args.html and not rows:
         ending.lines.append("no analysis finished: no HTML report written")

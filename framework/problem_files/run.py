@@ -19,6 +19,7 @@ from typing import Any
 
 from robustrel.errors import AnalysisError, RobustrelError
 from robustrel.reliability.backend import Backend
+from robustrel.reliability.nesting import check_nesting
 from robustrel.reliability.problem import ReliabilityProblem
 from robustrel.reliability.progress import progress, terminal_text
 from robustrel.reliability.records import jsonable
@@ -176,3 +177,29 @@ def format_run(rows: Sequence[RunRow], *, width: int | None = None) -> str:
         for r in group:
             out += _note(r, width)
     return "\n".join(out).lstrip("\n")
+
+
+def nesting_lines(rows: Sequence[RunRow],
+                  problems: Mapping[tuple[str, str], ReliabilityProblem]) -> list[str]:
+    """``P(RMS > b) >= P(instability)`` for each pair of a run's answers of one back-end whose
+    failure sets nest (an RMS limit state and the stability of the same loop), in words; a
+    break is an error of ours (:func:`robustrel.reliability.nesting.check_nesting`).
+
+    Parameters
+    ----------
+    rows : sequence of RunRow
+        The rows of a run.
+    problems : mapping (controller, limit state) -> ReliabilityProblem
+        The problems the rows answer.
+    """
+    answers = [(f"{r.controller} / {r.limit_state}",
+                problems[r.controller, r.limit_state].limit_state, r.result)
+               for r in rows if r.result is not None and (r.controller, r.limit_state) in problems]
+    checks = check_nesting(answers)
+    if not checks:
+        return []
+    broken = [c for c in checks if not c.holds]
+    head = (f"nesting: {len(checks) - len(broken)} of {len(checks)} pairs hold "
+            "P(RMS > target) >= P(instability)")
+    return [head + (":" if broken else ""),
+            *(f"  ERROR (ours): {c.message}" for c in broken)]
