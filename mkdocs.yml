@@ -61,6 +61,7 @@ nav:
       - Several design points: explanation/design-points.md
       - When FORM is not enough: explanation/form-sorm.md
       - Status, checks and agreement: explanation/agreement.md
+      - The check sample and its power: explanation/answer-checks.md
       - Architecture: architecture.md
       - Design decisions:
           - decisions/index.md

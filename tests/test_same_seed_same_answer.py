@@ -34,7 +34,7 @@ def test_a_slow_clock_changes_nothing_of_a_seeded_analysis(monkeypatch, method):
     assert slow.n_evaluations == quick.n_evaluations
     assert slow.status == quick.status and slow.messages == quick.messages
     assert slow.failure_probability == quick.failure_probability
-    crude = slow.diagnostics["checks"]["sample"]["crude"]
-    assert crude == quick.diagnostics["checks"]["sample"]["crude"]
-    assert crude["n"] == robustrel.plugin.Backend.sample_check  # every point drawn
+    sample = slow.diagnostics["checks"]["sample"]
+    assert sample == quick.diagnostics["checks"]["sample"]
+    assert sample["target_reached"]  # sized by its stop rule, in points: never cut by the clock
 

@@ -25,7 +25,7 @@ from robustrel.reliability.options import check_option_names, validate_options
 from robustrel.reliability.problem import ReliabilityProblem
 from robustrel.reliability.result_checks import CheckReport, check_answer
 from robustrel.reliability.results import ReliabilityResult
-from robustrel.reliability.sample_check import TIME_SHARE, sample_check
+from robustrel.reliability.sample_check import CAP, TIME_SHARE, sample_check
 
 __all__ = ["Backend", "Capabilities"]
 
@@ -77,8 +77,9 @@ class Backend(ABC):
     capabilities: ClassVar[Capabilities] = Capabilities()
     #: Closed ranges of numeric options, checked at construction.
     option_bounds: ClassVar[Mapping[str, tuple[float, float]]] = {}
-    #: Crude points of the check sample of an answer (0: no check, as for crude Monte Carlo).
-    sample_check: int = 2000
+    #: Cap in points of the check sample of an answer (0: no check, as for crude Monte Carlo);
+    #: the check stops earlier, once it has its stated power (``reliability.sample_check``).
+    sample_check: int = CAP
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -172,15 +173,15 @@ class Backend(ABC):
         n0 = problem.n_evaluations
         reports = {"answer": _guarded(lambda: check_answer(
             problem, result, series_systems=self.capabilities.series_systems))}
-        n = int(getattr(self, "sample_check", 0) or 0)
+        cap = int(getattr(self, "sample_check", 0) or 0)
         limit = None  # the check's size is in points: no clock is read without a budget
         budget = getattr(self, "max_time_s", None)
         if isinstance(budget, int | float) and not isinstance(budget, bool):
             limit = min(max(1.0, TIME_SHARE * elapsed), budget - elapsed)  # part of the budget
-        if n > 0 and result.status != "failed" and (limit is None or limit > 0):
+        if cap > 0 and result.status != "failed" and (limit is None or limit > 0):
             # a fixed stream without a seed: a deterministic method keeps a reproducible status
             rng = np.random.default_rng([0x5A4D, 0 if seed is None else seed])
-            reports["sample"] = _guarded(lambda: sample_check(problem, result, n, rng, limit))
+            reports["sample"] = _guarded(lambda: sample_check(problem, result, cap, rng, limit))
         passed = all(r.passed for r in reports.values())
         status = result.status if passed or result.status != "converged" else "not_converged"
         diag = dict(result.diagnostics)
