@@ -68,7 +68,7 @@ class Backend(ABC):
     when the back-end is constructed (:mod:`robustrel.reliability.options`).
 
     Every answer is checked by :meth:`analyze` (:mod:`robustrel.reliability.result_checks`) and by a
-    small sample of ``sample_check`` crude points (:mod:`robustrel.reliability.sample_check`; a
+    check sample of at most ``sample_check`` points (:mod:`robustrel.reliability.sample_check`; a
     back-end may take ``sample_check`` as an option; 0, as for crude Monte Carlo, switches it off).
     """
 

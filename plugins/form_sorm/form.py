@@ -135,8 +135,8 @@ class FORMBackend(Backend):
         ``"auto"`` for a limit state of one component without nested failure modes or
         untracked functions, ``"all"`` for every component, ``"off"`` never.
     sample_check : int
-        Crude points of the sample that checks the answer (and half as many around the design
-        points), counted in ``n_evaluations``; 0 switches the check off (see
+        Most points of the sample that checks the answer (crude and around the design points,
+        sized by its own stop rule), counted in ``n_evaluations``; 0 switches the check off (see
         :class:`~robustrel.plugin.Backend`).
 
     Notes
