@@ -1052,9 +1052,9 @@ ANSWERS = [
          run(circle(0.0), "openturns-form"),
          raises(AnalysisError, "openturns-form", "gradient is zero at the mean", "Cobyla"),
          "openturns-form-zero-gradient"),
-    case("openturns-form: two components, answered as the scalar min",
+    case("openturns-form: two components, answered as their union",
          run(two_components, "openturns-form"),
-         flagged("scalar value min_j g_j over its 2 components"),
+         right(1 - (1 - PHI3) ** 2, 1e-6),
          "openturns-form-two-components"),
 ]
 

@@ -85,11 +85,14 @@ def test_sorm_formula_openturns_cannot_evaluate_is_none_with_a_message():
     assert res.status == "partial"
     assert res.failure_probability == pytest.approx(stats.norm.sf(3), rel=1e-6)
     assert any("hohenbichler" in m for m in res.messages)
-    # Breitung's 6.7e-3 is twice the exact 3.23e-3 here; the core's check sample around the
-    # design point may say so, and its status is the core's to set
+    # Breitung's 6.7e-3 is twice the exact 3.23e-3 here: with the other two formulas undefined
+    # it cannot be checked against them, and is not converged
     res = robustrel.analyze(problem, "openturns-sorm", formula="breitung")
     assert res.failure_probability == res.approximations["breitung"]
     assert res.design_points[0].converged
+    assert res.status == "not_converged"
+    assert any("breitung formula cannot be checked against the others" in m
+               for m in res.messages), res.messages
 
 
 @pytest.mark.parametrize("method", SAMPLERS)
@@ -191,32 +194,40 @@ def test_starting_point_and_tolerances_are_used():
 def test_unfinished_search_is_not_converged_and_says_why(solver, budget):
     """A search stopped by its iteration budget is not converged and robustrel says, in its own
     words, that the budget ran out: it reads the result's iteration count, so the verdict does
-    not depend on what status or message an OpenTURNS version gives an exhausted budget."""
-    problem = sp.sdof_problem("phase", "rms_displacement")
+    not depend on what status or message an OpenTURNS version gives an exhausted budget.  (The
+    RMS limit state is a series system of the RMS target and its nested instability modes.)"""
+    problem = sp.sdof_problem("phase", "rms_control")
     check = ot.ResourceMap.GetAsScalar("Analytical-LimitStateToleranceFactor")
     res = robustrel.analyze(problem, "openturns-form", solver=solver, max_iterations=budget)
     assert res.status == "not_converged"
-    dp = res.design_points[0]
+    (dp,) = [d for d in res.design_points if d.component == 0]  # the RMS target's
     assert dp.details["iterations"] >= budget
-    assert any(m.startswith(f"OpenTURNS {solver} ran out of its budget of {budget} iterations "
-                            "(max_iterations)") for m in res.messages), res.messages
-    assert any("off the limit state" in m for m in res.messages)
+    assert any(m.startswith(f"component 0 ({dp.label}): OpenTURNS {solver} ran out of its "
+                            f"budget of {budget} iterations (max_iterations)")
+               for m in res.messages), res.messages
+    assert any(m.startswith(f"component 0 ({dp.label}): design point is off the limit state")
+               for m in res.messages)
     assert not dp.converged
-    # with the default budget the same search ends, converged, without that message
+    # with the default budget the same searches end, converged, without that message
     done = robustrel.analyze(problem, "openturns-form", solver=solver)
     assert done.status == "converged", done.messages
-    assert done.design_points[0].details["iterations"] < done.options["max_iterations"]
+    assert all(d.details["iterations"] < done.options["max_iterations"]
+               for d in done.design_points)
     assert not any("ran out of its budget" in m for m in done.messages)
     # the limit-state check robustrel switches off during the search is restored after it
     assert ot.ResourceMap.GetAsScalar("Analytical-LimitStateToleranceFactor") == check
 
 
 def test_cobyla_status_follows_the_residual():
-    """Cobyla stops at OpenTURNS' absolute constraint tolerance: the status follows the
-    relative residual of the design point."""
-    problem = sp.sdof_problem("phase", "rms_displacement")
+    """Cobyla stops at OpenTURNS' absolute constraint tolerance: a design point is converged
+    only where its relative residual is within 1e-3, and the answer only where every point
+    that matters is."""
+    problem = sp.sdof_problem("phase", "rms_control")
     res = robustrel.analyze(problem, "openturns-form", solver="Cobyla")
-    assert (res.status == "not_converged") == (res.design_points[0].residual > 1e-3)
+    for dp in res.design_points:
+        assert not (dp.converged and dp.residual > 1e-3)
+    near = [dp for dp in res.design_points if dp.beta <= res.design_points[0].beta + 3]
+    assert (res.status == "converged") == all(dp.converged for dp in near), res.messages
 
 
 def test_limit_state_errors_keep_their_type():
@@ -235,18 +246,41 @@ def test_sdof_phase_stability_sorm_reproduces_the_paper():
     assert res.importance["m"] > 0.6 and res.importance["tau"] > 0.25
 
 
-def test_sdof_kalman_stability_form_from_the_mean_is_drawn_outside_the_domain():
-    """Known peer failure: one search of the system limit state, started at the mean, follows
-    the least stable mode there (a 0.2 Hz real mode, k only) toward k <= 0, past robustrel's
-    per-component design point at beta = 4.82.  Outside the physical domain the limit state is
-    not evaluated (g = 0), the gradient is zero, and OpenTURNS stops with a RuntimeError; it
-    reaches the user as an AnalysisError that names the algorithm and the cause."""
-    with pytest.raises(AnalysisError) as info:
-        robustrel.analyze(sp.sdof_problem("kalman", "stability"), "openturns-form")
-    msg = str(info.value)
-    assert msg.startswith("openturns-form: OpenTURNS FORM with the AbdoRackwitz solver failed: ")
-    assert "likely cause: the search stepped outside the physical domain (k: stiffness" in msg
-    assert isinstance(info.value.__cause__, RuntimeError)
+def test_sdof_kalman_stability_form_per_mode_finds_the_design_point_and_names_lost_searches():
+    """One search per mode, each from the mean: the mode that fails first gives robustrel's
+    design point (beta = 4.82).  The search of the least stable mode at the mean (a 0.2 Hz real
+    mode, k only) runs toward k <= 0, where the limit state is not evaluated (g = 0) and its
+    gradient is zero: OpenTURNS stops there, at |u| = 13.9.  That mode is named with the likely
+    cause; having stopped outside the physical domain far beyond the design point, it does not
+    hold up the status."""
+    problem = sp.sdof_problem("kalman", "stability")
+    res = robustrel.analyze(problem, "openturns-form")
+    ours = robustrel.analyze(problem, "form", sample_check=0)
+    assert res.beta == pytest.approx(ours.beta, abs=2e-3)
+    nearest = res.design_points[0]
+    assert nearest.physical and nearest.converged
+    assert nearest.component == ours.design_points[0].component
+    lost = [m for m in res.messages if " its search failed, and the answer leaves it out: "
+            "openturns-form: OpenTURNS FORM with the AbdoRackwitz solver failed: " in m]
+    assert lost and lost[0].startswith("component 0 (mode 1: ")
+    assert "likely cause: the search stepped outside the physical domain (k: stiffness" in lost[0]
+    assert all("(it stopped outside the physical domain at |u| = " in m for m in lost)
+    assert res.status == "converged", res.messages
+
+
+def test_a_search_that_fails_near_the_design_points_holds_up_the_status():
+    """Component 1 is constant: its search from the mean has no gradient to follow, and the
+    answer without it cannot say whether it fails."""
+    space = robustrel.ParameterSpace({"a": robustrel.normal(0, 1), "b": robustrel.normal(0, 1)})
+    problem = robustrel.ReliabilityProblem(space, robustrel.FunctionLimitState(
+        lambda a, b: np.stack([3.0 - a, 1.0 + 0.0 * b], axis=-1), ["a", "b"],
+        labels=["ramp", "flat"]))
+    res = robustrel.analyze(problem, "openturns-form")
+    assert res.beta == pytest.approx(3.0, abs=1e-6)
+    assert res.status == "not_converged"
+    assert any(m.startswith("component 1 (flat): its search failed, and the answer leaves it "
+                            "out: openturns-form: OpenTURNS FORM with the AbdoRackwitz solver "
+                            "failed: ") for m in res.messages), res.messages
 
 
 # ---------------------------------------------------------------------- errors and honesty
@@ -275,6 +309,17 @@ def test_zero_gradient_at_the_mean_is_an_analysis_error_naming_the_algorithm(val
                           f"{' '.join(str(cause).split())}; ")
     assert ("likely cause: the gradient is zero at the mean (the limit state does not depend "
             "on the random parameters there" in msg)
+
+
+@pytest.mark.parametrize("method", ["openturns-form", "openturns-sorm", "openturns-is"])
+def test_every_component_search_failing_is_the_first_ones_analysis_error(method):
+    space = robustrel.ParameterSpace({"r": robustrel.normal(10, 1.5), "s": robustrel.normal(5, 1)})
+    problem = robustrel.ReliabilityProblem(space, robustrel.FunctionLimitState(
+        lambda r, s: np.stack([1.0 + 0.0 * r, 2.0 + 0.0 * s], axis=-1), ["r", "s"],
+        labels=["one", "two"]))
+    with pytest.raises(AnalysisError, match=f"^{method}: OpenTURNS FORM with the AbdoRackwitz "
+                       "solver failed: .*gradient is zero at the mean"):
+        robustrel.analyze(problem, method)
 
 
 def test_zero_gradient_at_a_starting_point_says_so():
@@ -347,30 +392,44 @@ def two_story():
     return two_story_stability()
 
 
-def test_a_design_point_outside_the_physical_domain_is_not_converged(two_story):
-    """A search that ends outside the physical domain is not converged, whatever the solver
-    says: from the mean, AbdoRackwitz runs to k2 = -949 (beta = 11.2, p = 2.5e-29), where
-    g = 0 by robustrel's domain rule, and the point is flagged as not physical."""
+def test_a_far_design_point_outside_the_physical_domain_is_flagged_and_left_out(two_story):
+    """One search per mode: from the mean, AbdoRackwitz runs mode 1 to k2 = -949 (beta = 11.2,
+    p = 2.5e-29), where g = 0 by robustrel's domain rule; that point is flagged as not physical
+    and not converged, but it lies far beyond the design point of mode 2 (beta = 3.13, the one
+    robustrel's FORM finds), so the answer, from mode 2, is converged."""
     res = robustrel.analyze(two_story, "openturns-form")
-    dp = res.design_points[0]
-    assert not dp.physical and not dp.converged
-    assert res.status == "not_converged"
-    assert any(m.startswith("design point lies outside the physical domain: k2: stiffness")
+    ours = robustrel.analyze(two_story, "form", sample_check=0)
+    assert res.beta == pytest.approx(ours.beta, abs=2e-3)
+    far = [dp for dp in res.design_points if not dp.physical]
+    assert far and all(not dp.converged and dp.beta > res.beta + 3 for dp in far)
+    assert any(" design point lies outside the physical domain: k2: stiffness" in m
                for m in res.messages), res.messages
+    assert res.status == "converged", res.messages
 
 
-def test_sorm_at_a_design_point_outside_the_domain_does_not_end_the_process(two_story):
+def nonphysical_pull():
+    """g = m + 0.5 + 0.1 y, m ~ N(1, 0.5) > 0: the failure domain lies outside the physical
+    domain, and AbdoRackwitz stopped after two iterations stands at m = -0.037 (g = 0 by
+    robustrel's domain rule), the nearest and only design point."""
+    space = robustrel.ParameterSpace({"m": robustrel.normal(1.0, 0.5),
+                                      "y": robustrel.normal(0.0, 1.0)})
+    return robustrel.ReliabilityProblem(space, robustrel.FunctionLimitState(
+        lambda m, y: m + 0.5 + 0.1 * y, ["m", "y"], domains={"m": robustrel.positive("mass")}))
+
+
+def test_sorm_at_a_design_point_outside_the_domain_does_not_end_the_process():
     # ot.SORM computed the curvatures there: a zero gradient, a NaN Hessian, and LAPACK's
     # DGEBAL ended the whole Python process with exit code 0
-    res = robustrel.analyze(two_story, "openturns-sorm")
+    res = robustrel.analyze(nonphysical_pull(), "openturns-sorm", max_iterations=2)
+    assert not res.design_points[0].physical
     assert res.status == "not_converged"
     assert res.approximations["hohenbichler"] is None and res.approximations["breitung"] is None
     assert "no curvatures at a design point outside the physical domain" in res.messages
     assert res.diagnostics["curvatures"] == []
 
 
-def test_importance_sampling_around_a_wrong_centre_is_not_converged(two_story):
-    res = robustrel.analyze(two_story, "openturns-is", seed=0, target_cov=0.5)
+def test_importance_sampling_around_a_wrong_centre_is_not_converged():
+    res = robustrel.analyze(nonphysical_pull(), "openturns-is", seed=0, max_iterations=2)
     assert res.status == "not_converged"
     assert any(m.startswith("the sampling centre is not a converged, physical design point")
                for m in res.messages), res.messages
@@ -378,8 +437,8 @@ def test_importance_sampling_around_a_wrong_centre_is_not_converged(two_story):
 
 def test_importance_sampling_that_misses_a_failure_region_is_caught_by_the_check_sample():
     """g = 1.5 - |x - 0.01|: two failure regions, p = 0.134; FORM finds the one at x = -1.49,
-    IS around it says 0.078 with a c.o.v. below 0.1; 2000 crude points see some 270
-    failures."""
+    IS around it says 0.078 with a c.o.v. below 0.1; a crude sample of some hundred points
+    sees twice as many failures."""
     space = robustrel.ParameterSpace({"x": robustrel.normal(0, 1), "y": robustrel.normal(0, 1)})
     problem = robustrel.ReliabilityProblem(space, robustrel.FunctionLimitState(
         lambda x, y: 1.5 - np.abs(x - 0.01) + 0.0 * y, ["x", "y"]))
@@ -389,10 +448,9 @@ def test_importance_sampling_that_misses_a_failure_region_is_caught_by_the_check
     res = robustrel.analyze(problem, "openturns-is", seed=0)
     assert res.failure_probability == unchecked.failure_probability
     assert res.status == "not_converged"
-    assert any(m.startswith("a check sample of 2000 crude points saw ") and "misses part of "
-               "the failure domain" in m for m in res.messages), res.messages
-    assert res.diagnostics["checks"]["sample"]["crude"]["n"] == 2000
-    assert res.n_evaluations >= unchecked.n_evaluations + 2000
+    assert any("check sample" in m for m in res.messages), res.messages  # the core's words
+    assert res.diagnostics["checks"]["sample"]
+    assert res.n_evaluations > unchecked.n_evaluations
 
 
 def test_subset_sampling_is_converged_only_within_its_target_cov():

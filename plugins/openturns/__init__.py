@@ -3,8 +3,10 @@ on OpenTURNS (``"openturns-form"``, ``"openturns-sorm"``, ``"openturns-is"``,
 ``"openturns-subset"``, ``"openturns-mcs"``).
 
 :mod:`.translation` turns a robustrel problem into OpenTURNS objects and OpenTURNS' errors back;
-:mod:`.backends` holds the back-end classes.  Like every plugin it imports only :mod:`robustrel`
-and :mod:`robustrel.plugin` from the core (and the time budget of the sampling plugin).
+:mod:`.simulation` drives OpenTURNS' simulation algorithms (its one random generator, time
+budgets, the two stages of importance sampling, subset sampling that stalls);
+:mod:`.analytical` holds FORM, :mod:`.sorm` SORM and :mod:`.backends` the sampling back-ends.
+Like every plugin it imports only :mod:`robustrel` and :mod:`robustrel.plugin` from the core.
 """
 
 from __future__ import annotations

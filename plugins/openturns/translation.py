@@ -3,7 +3,7 @@
 The random parameters become a ``JointDistribution`` (normal, lognormal, uniform and truncated
 normal marginals; a ``NormalCopula`` for the Gaussian-copula correlation), and the limit state
 one counted, timed ``PythonFunction`` of the random parameters whose value is the series-system
-value ``min_j g_j`` (failure: ``g <= 0``).
+value ``min_j g_j`` or one component ``g_j`` (failure: ``g <= 0``).
 
 Every call into OpenTURNS goes through :meth:`SystemFunction.guard`: an error robustrel raised
 (a :class:`ModelError` of the limit state, say) comes out as it was, although OpenTURNS turns it
@@ -12,10 +12,8 @@ into its own ``RuntimeError`` on the way; any other exception from inside OpenTU
 original chained.  A value that is not finite is refused before it reaches OpenTURNS' linear
 algebra (a NaN Hessian makes LAPACK end the whole process).
 
-The simulation algorithms are driven here too: with a time budget (``max_time_s``) each block is
-sized from the measured cost per point to take at most a share of the time left, since
-OpenTURNS looks at its clock (``setMaximumTimeDuration``) only between blocks; subset sampling
-is stopped when its level thresholds stall, where OpenTURNS would add levels for ever."""
+The simulation algorithms are driven by :mod:`.simulation`.
+"""
 
 from __future__ import annotations
 
@@ -35,13 +33,11 @@ from robustrel.plugin import (
     ModelError,
     ReliabilityProblem,
     RobustrelError,
-    TimeBudget,
-    clopper_pearson,
     standard_normal,
 )
 
 __all__ = ["FOREIGN_ERRORS", "FORMULAS", "OT_COUNT", "SOLVERS", "TOLERANCES", "CheckedOptions",
-           "SystemFunction", "fitted_block", "joint_distribution", "run_subset", "simulate"]
+           "SystemFunction", "interval", "joint_distribution", "stopped_at"]
 
 #: Closed range of a count OpenTURNS takes (an unsigned integer: iterations, blocks, samples).
 OT_COUNT = (1, 1e15)
@@ -49,19 +45,6 @@ OT_COUNT = (1, 1e15)
 #: Exceptions from inside OpenTURNS that become an AnalysisError (robustrel's own pass through).
 FOREIGN_ERRORS = (RuntimeError, TypeError, ValueError, ArithmeticError, LookupError,
                   np.linalg.LinAlgError)
-
-
-def seed_openturns(rng: np.random.Generator) -> int:
-    """Seed OpenTURNS' generator from ``rng``; return the seed.
-
-    Parameters
-    ----------
-    rng : numpy.random.Generator
-        The analysis' generator.
-    """
-    seed = int(rng.integers(0, 2 ** 31 - 1))
-    ot.RandomGenerator.SetSeed(seed)
-    return seed
 
 
 #: The OpenTURNS solvers of a FORM search, the SORM formulas and the solvers' tolerances.
@@ -98,16 +81,32 @@ class CheckedOptions:
                                  f"number > 0, got {value!r}")
 
 
-def _estimate(res: Any, messages: list[str]) -> tuple[float, tuple[float, float], float]:
-    """An OpenTURNS estimate, its 95 % interval and c.o.v., clipped to [0, 1] (an importance
-    sampling mean can exceed 1; a message says so)."""
-    p = float(res.getProbabilityEstimate())
-    cov = float(res.getCoefficientOfVariation()) if p > 0 else math.inf
+def interval(p: float, cov: float,
+             messages: list[str]) -> tuple[float, tuple[float, float], float]:
+    """An estimate, its 95 % normal-approximation interval and c.o.v., clipped to [0, 1] (an
+    importance sampling mean can exceed 1; a message says so).
+
+    Parameters
+    ----------
+    p : float
+        The estimate.
+    cov : float
+        Its coefficient of variation (ignored when ``p`` is 0: then it is ``inf``).
+    messages : list of str
+        The messages of the answer (a clipped estimate adds one).
+    """
+    cov = float(cov) if p > 0 else math.inf
     half = float(standard_normal.ppf(0.975)) * p * cov if p > 0 else 0.0
     if p > 1:
         messages.append(f"the weighted estimate {p:.4g} exceeds 1; p is reported as 1 and its "
                         "interval clipped to [0, 1]")
     return min(p, 1.0), (min(max(0.0, p - half), 1.0), min(1.0, p + half)), cov
+
+
+def _estimate(res: Any, messages: list[str]) -> tuple[float, tuple[float, float], float]:
+    """:func:`interval` of an OpenTURNS simulation result."""
+    p = float(res.getProbabilityEstimate())
+    return interval(p, float(res.getCoefficientOfVariation()) if p > 0 else math.inf, messages)
 
 
 def _scipy_parameters(dist: Any) -> dict[str, float]:
@@ -170,6 +169,8 @@ class SystemFunction:
         Name of the back-end, for messages.
     record : bool
         Keep every value returned.
+    component : int, optional
+        The component whose value this is; ``None`` for the system value ``min_j g_j``.
 
     Attributes
     ----------
@@ -180,9 +181,10 @@ class SystemFunction:
     """
 
     def __init__(self, problem: ReliabilityProblem, backend: str = "openturns", *,
-                 record: bool = False) -> None:
+                 record: bool = False, component: int | None = None) -> None:
         self.problem = problem
         self.backend = backend
+        self.component = component
         self.index = [i for i, p in enumerate(problem.space.parameters) if p.is_random]
         self.base = problem.space.means
         self.values: list[np.ndarray] | None = [] if record else None
@@ -207,10 +209,13 @@ class SystemFunction:
         return x
 
     def __call__(self, xr: Any) -> np.ndarray:
-        # counted by the problem, one batched system value (min over series components)
+        # counted by the problem: one batched system value (min over series components), or
+        # one component's
         t0 = time.perf_counter()
         try:
-            g = self.problem.system_g_x(self.full(xr))
+            g = (self.problem.system_g_x(self.full(xr)) if self.component is None
+                 else self.problem.g_u(self.problem.space.to_standard(self.full(xr)),
+                                       components=[self.component])[:, 0])
             if self.finite and not np.isfinite(g).all():  # before OpenTURNS' LAPACK
                 bad = self.full(xr)[~np.isfinite(g)][0]
                 raise ModelError(
@@ -302,7 +307,7 @@ class SystemFunction:
             The OpenTURNS message.
         """
         if "gradient of the level function is zero" in text:
-            return self._zero_gradient(_point(text))
+            return self._zero_gradient(stopped_at(text))
         if re.search(r"definite positive|positive definite|CorrelationMatrix", text, re.I):
             return ("the correlation matrix of the random parameters is not positive definite "
                     "(or not a correlation matrix) in the form OpenTURNS needs")
@@ -337,8 +342,14 @@ class SystemFunction:
                 f"{float(np.linalg.norm(u)):.3g}); {tail}")
 
 
-def _point(text: str) -> np.ndarray | None:
-    """The point in an OpenTURNS message (``... values=[0.1,-2]``), if there is one."""
+def stopped_at(text: str) -> np.ndarray | None:
+    """The point in an OpenTURNS message (``... values=[0.1,-2]``), if there is one.
+
+    Parameters
+    ----------
+    text : str
+        The message.
+    """
     found = re.findall(r"values=\[([^\]]*)\]", text)
     if not found:
         return None
@@ -346,143 +357,3 @@ def _point(text: str) -> np.ndarray | None:
         return np.array([float(v) for v in found[-1].split(",")])
     except ValueError:
         return None
-
-
-def fitted_block(fn: SystemFunction, clock: TimeBudget, block_size: int) -> tuple[int, int]:
-    """The block size that fits the clock, and the evaluations spent measuring the cost.
-
-    Without a time budget it is ``block_size``.  With one, the cost per point is that of the
-    calls so far (a FORM search) or of one timed evaluation at the mean, and a block is sized to
-    take at most a share of the time left: OpenTURNS checks the clock between blocks only.
-
-    Parameters
-    ----------
-    fn : SystemFunction
-        The limit state OpenTURNS samples.
-    clock : TimeBudget
-        The analysis' clock.
-    block_size : int
-        The largest block.
-    """
-    if clock.max_time_s is None:
-        return int(block_size), 0
-    cost, probe = fn.cost_per_point(), 0
-    if cost is None:  # one evaluation at the mean, outside the recorded values
-        t0 = time.perf_counter()
-        fn.problem.system_g_x(fn.full(fn.base[fn.index]))
-        cost, probe = time.perf_counter() - t0, 1
-    return clock.block_for(cost, int(block_size)), probe
-
-
-def simulate(algo: Any, fn: SystemFunction, what: str, block: int, clock: TimeBudget,
-              target_cov: float, max_samples: int) -> tuple[float, tuple[float, float], float,
-                                                            int, list[str]]:
-    """Run a ``ProbabilitySimulationAlgorithm``; return p, its 95 % interval, c.o.v., samples
-    and failed checks.
-
-    Parameters
-    ----------
-    algo : ot.ProbabilitySimulationAlgorithm
-        The algorithm.
-    fn : SystemFunction
-        The limit state it samples.
-    what : str
-        The algorithm, for messages.
-    block : int
-        Points per block.
-    clock : TimeBudget
-        The analysis' clock (OpenTURNS stops after the block in which it runs out).
-    target_cov : float
-        Target coefficient of variation.
-    max_samples : int
-        Budget of samples.
-    """
-    fn.finite = False  # sampling counts g = -inf as a failure like any other value
-    algo.setBlockSize(int(block))
-    algo.setMaximumCoefficientOfVariation(float(target_cov))
-    algo.setMaximumOuterSampling(max(1, math.ceil(max_samples / block)))
-    if clock.max_time_s is not None:  # checked by OpenTURNS after each block
-        algo.setMaximumTimeDuration(max(clock.remaining, 1e-6))
-    t0 = time.perf_counter()
-    fn.run(algo, what)
-    notes: list[str] = []
-    p, ci, cov = _estimate(algo.getResult(), notes)
-    n = int(algo.getResult().getOuterSampling()) * int(algo.getResult().getBlockSize())
-    clock.record(n, time.perf_counter() - t0)
-    messages = []
-    if not cov <= target_cov:
-        messages.append(
-            f"{clock.message(n)}: coefficient of variation {cov:.3g} > target {target_cov:g}"
-            if clock.out() and n < max_samples else
-            f"out of budget: coefficient of variation {cov:.3g} > target {target_cov:g} after "
-            f"{n} samples")
-    return p, ci, cov, n, messages + notes
-
-#: Levels whose thresholds do not fall after which subset sampling is stopped as stalled.
-STALLED_LEVELS = 3
-
-
-def run_subset(algo: Any, fn: SystemFunction, what: str,
-               clock: TimeBudget) -> tuple[float, tuple[float, float], float, int, list[str]]:
-    """Run ``SubsetSampling``, stopped when its levels stall or the clock runs out; return p,
-    its interval, c.o.v., samples and failed checks.
-
-    OpenTURNS adds levels for ever when the thresholds stop falling, and raises (losing its
-    result) when it is stopped; the levels done are read back from the algorithm.
-
-    Parameters
-    ----------
-    algo : ot.SubsetSampling
-        The algorithm, its blocks set.
-    fn : SystemFunction
-        The limit state it samples (recording its values).
-    what : str
-        The algorithm, for messages.
-    clock : TimeBudget
-        The analysis' clock.
-    """
-    fn.finite = False
-    stalled: list[float] = []
-    timed_out: list[bool] = []
-
-    def stop() -> bool:
-        t = list(algo.getThresholdPerStep())
-        if len(t) >= STALLED_LEVELS and t[-1] >= t[-STALLED_LEVELS]:
-            stalled.append(t[-1])
-        return bool(stalled)
-
-    def interrupted(exc: BaseException) -> bool:
-        timed_out.append(clock.max_time_s is not None and "TimeoutException" in str(exc))
-        return bool(stalled) or timed_out[-1]
-
-    algo.setStopCallback(stop)
-    if clock.max_time_s is not None:
-        algo.setMaximumTimeDuration(max(clock.remaining, 1e-6))
-    t0 = time.perf_counter()
-    with fn.guard(what, tolerated=interrupted):
-        algo.run()
-    n = fn.points
-    clock.record(n, time.perf_counter() - t0)
-    if not stalled and not any(timed_out):
-        notes: list[str] = []
-        p, ci, cov = _estimate(algo.getResult(), notes)
-        return p, ci, cov, n, notes
-    levels = list(map(float, algo.getProbabilityEstimatePerStep()))
-    thresholds = list(map(float, algo.getThresholdPerStep()))
-    if stalled:
-        return 0.0, (0.0, levels[-1]), math.inf, n, [
-            f"subset sampling stalled: the level threshold stayed at g = {stalled[0]:.6g} for "
-            f"{STALLED_LEVELS} levels ({n} samples) without nearing failure (g <= 0): the limit "
-            "state is constant or flat on the way; no failure was reached, and p is not "
-            f"estimated beyond P(g <= {stalled[0]:.6g}) ~ {levels[-1]:.3g}"]
-    clock.ran_out = True
-    if levels:
-        return levels[-1], (0.0, levels[-1]), math.inf, n, [
-            f"{clock.message(n)} after {len(levels)} level(s) of subset sampling: the estimate "
-            f"so far is P(g <= {thresholds[-1]:.4g}) = {levels[-1]:.3g}, an upper bound of p"]
-    g = np.concatenate(fn.values or [np.empty(0)])  # the first level: crude Monte Carlo
-    k = int(np.count_nonzero(g <= 0))
-    ci = clopper_pearson(k, max(len(g), 1))
-    return k / max(len(g), 1), ci, math.inf, n, [
-        f"{clock.message(n)} in the first level of subset sampling: the estimate so far is "
-        f"crude Monte Carlo, {k} failures in {len(g)} samples"]
