@@ -144,12 +144,12 @@ def test_two_actuator_reference_has_an_instability_branch(crude1):
     assert crude1.max_check_error < 1e-8
 
 
-@pytest.mark.slow
 _OT_RAISES = pytest.mark.xfail(strict=False, reason=(
     "the OpenTURNS adapters raise a ModelError where a tracked mode is -inf (a sample whose "
     "closed loop is not finite, far in the tails) instead of answering not_converged"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", [pytest.param("openturns-form", marks=_OT_RAISES),
                                     pytest.param("openturns-sorm", marks=_OT_RAISES), "form"])
 def test_first_order_answers_are_right_or_not_converged(analyses1, crude1, method):
