@@ -1,5 +1,7 @@
 """The same seed gives the same JSON, bit for bit once timings are removed, whether the
-machine is idle or loaded, and whatever the number of threads (``ROBUSTREL_THREADS``)."""
+machine is idle or loaded, and whatever the number of threads (``ROBUSTREL_THREADS``): the
+example's three limit states by SORM, its check sample capped at 5,000 points (the cap, like
+the rest of the check, is in points) to keep three runs of it short."""
 
 from __future__ import annotations
 
@@ -33,7 +35,8 @@ def _start(out: Path, threads: str | None) -> subprocess.Popen:
         env["ROBUSTREL_THREADS"] = threads
     return subprocess.Popen(
         [sys.executable, "-m", "robustrel", "run", str(EXAMPLE), "--json", str(out),
-         "--seed", "11"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+         "--seed", "11", "--backends", "sorm", "--option", "sorm.sample_check=5000"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 
 def _records(proc: subprocess.Popen, out: Path) -> object:
