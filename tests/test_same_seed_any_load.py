@@ -28,14 +28,15 @@ def _without_timings(value):
     return value
 
 
-def _start(out: Path, threads: str | None) -> subprocess.Popen:
+def _start(out: Path, threads: str | None, backend: str) -> subprocess.Popen:
     env = dict(os.environ)
     env.pop("ROBUSTREL_THREADS", None)
     if threads is not None:
         env["ROBUSTREL_THREADS"] = threads
     return subprocess.Popen(
         [sys.executable, "-m", "robustrel", "run", str(EXAMPLE), "--json", str(out),
-         "--seed", "11", "--backends", "sorm", "--option", "sorm.sample_check=5000"],
+         "--seed", "11", "--backends", backend,
+         *(["--option", "sorm.sample_check=5000"] if backend == "sorm" else [])],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 
@@ -46,12 +47,15 @@ def _records(proc: subprocess.Popen, out: Path) -> object:
 
 
 @pytest.mark.slow
-def test_a_seeded_run_is_the_same_idle_loaded_and_on_one_thread(tmp_path):
-    idle = _records(_start(tmp_path / "idle.json", None), tmp_path / "idle.json")
+@pytest.mark.parametrize("backend", ["sorm", pytest.param("is", marks=pytest.mark.xfail(
+    strict=False, reason="in-house importance sampling gave another stability p loaded or on "
+    "one thread than idle (seen in CI): not yet found why"))])
+def test_a_seeded_run_is_the_same_idle_loaded_and_on_one_thread(tmp_path, backend):
+    idle = _records(_start(tmp_path / "idle.json", None, backend), tmp_path / "idle.json")
     burner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:  # two runs side by side, and a CPU-bound process beside them
-        loaded = _start(tmp_path / "loaded.json", None)
-        one_thread = _start(tmp_path / "one.json", "1")
+        loaded = _start(tmp_path / "loaded.json", None, backend)
+        one_thread = _start(tmp_path / "one.json", "1", backend)
         loaded_records = _records(loaded, tmp_path / "loaded.json")
         one_thread_records = _records(one_thread, tmp_path / "one.json")
     finally:
