@@ -16,39 +16,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from problem_texts import SDOF_LQR
 
 import robustrel as rr
 from robustrel.cli import main
 from robustrel.plugin import Backend
 
 #: The paper's SDOF tendon structure under its LQR gains, with a stability limit state.
-SDOF = """\
-[parameters]
-m = { distribution = "normal", mean = 16.69, std = 1.669 }
-c = { distribution = "normal", mean = 9.02, std = 0.902 }
-k = { distribution = "normal", mean = 7934.0, std = 793.4 }
-tau = { distribution = "normal", mean = 0.020, std = 0.002 }
-k_c = 2124.0
-alpha = 36.0
-
-[structure]
-kind = "shear_building"
-mass = ["m"]
-damping = ["c"]
-stiffness = ["k"]
-
-[[structure.devices]]
-kind = "active_tendon"
-floor = 1
-
-[delay]
-parameter = "tau"
-
-[controllers.lqr]
-kind = "static_gain"
-gain = [-1.0969, -0.07169]
-sensors = ["x", "v"]
-
+SDOF = SDOF_LQR + """
 [limit_states.stability]
 kind = "stability"
 """
