@@ -7,7 +7,9 @@ with lognormal ``R``, ``S`` is a normal variable; the minimum of two linear bran
 ``min(b1 - u1, b2 - u2)`` fails with ``1 - Phi(b1) Phi(b2)``; the paraboloid
 ``g = b - u_n + k sum_{i<n} u_i^2`` (Breitung 1984; Tvedt 1990; the test case of every SORM
 formula since) fails with ``E[Phi(-(b + k X))]``, ``X`` chi-square with ``n - 1`` degrees of
-freedom, integrated here by SciPy's ``quad``.
+freedom, integrated here by SciPy's ``quad``; ``g = a - X exp(c Y)``, ``X`` lognormal and
+``Y`` normal, fails where ``ln X + c Y`` (a normal variable) exceeds ``ln a``, however ``g`` is
+set far inside that region (``-inf`` there, as an unstable closed loop's RMS limit state).
 """
 
 from __future__ import annotations
@@ -64,6 +66,26 @@ def paraboloid(n: int, b: float, k: float) -> tuple[robustrel.ReliabilityProblem
                            0.0, np.inf, epsabs=0.0, epsrel=1e-10, limit=200)[0]
     return (standard(n, lambda **u: b - u[f"u{n - 1}"]
                      + k * sum(u[f"u{i}"] ** 2 for i in range(n - 1))), exact)
+
+
+def infinite_beyond(beta: float = 3.0, reach: float = 6.0, value: float = -np.inf
+                    ) -> tuple[robustrel.ReliabilityProblem, float, dict[str, float]]:
+    """g = a - X exp(c Y), ``value`` (-inf) where X exp(c Y) lies ``reach`` standard deviations
+    out, far inside the failure region: p = Phi(-beta) whatever ``value`` < 0.  From the mean a
+    Newton step of this convex function overshoots to |u| = 19, where g = -inf.  Also a
+    starting point in that region."""
+    s, c = 0.6, 0.8
+    sigma, m = math.hypot(s, c), -s * s / 2  # ln X ~ N(m, s): the mean of X is 1
+    a, level = math.exp(m + beta * sigma), math.exp(m + reach * sigma)
+
+    def g(X, Y):
+        t = X * np.exp(c * Y)
+        return np.where(t < level, a - t, value)
+
+    space = robustrel.ParameterSpace({"X": robustrel.lognormal(1.0, math.sqrt(math.expm1(s * s))),
+                                      "Y": robustrel.normal(0.0, 1.0)})
+    problem = robustrel.ReliabilityProblem(space, robustrel.FunctionLimitState(g, ["X", "Y"]))
+    return problem, float(stats.norm.sf(beta)), {"X": 2.0 * level, "Y": 1.0}
 
 
 def two_branches(b1: float, b2: float, *, components: bool):
@@ -310,3 +332,38 @@ def test_sorm_is_converged_and_right_on_a_mildly_curved_paraboloid():
     res = robustrel.analyze(problem, "openturns-sorm")
     assert res.status == "converged", res.messages
     assert res.failure_probability == pytest.approx(exact, rel=0.1)
+
+
+# ---------------------------------------------------------------------- 5. infinite values
+@pytest.mark.parametrize("start", [False, True])
+@pytest.mark.parametrize("solver", ["AbdoRackwitz", "SQP", "Cobyla"])
+@pytest.mark.parametrize("method", ["openturns-form", "openturns-sorm"])
+def test_a_limit_state_that_is_minus_infinity_far_in_its_failure_region(method, solver, start):
+    """OpenTURNS' searches step into the region where g = -inf (from the mean, or start there):
+    they are given a finite value of the same sign instead (the failure set, hence the design
+    point and the probability, unchanged), which is counted and said; the answer is right or
+    not converged, and never an exception."""
+    problem, exact, inside = infinite_beyond()
+    options = {"solver": solver, "starting_point": inside if start else None}
+    res = robustrel.analyze(problem, method, seed=3, **options)
+    right_or_not_converged(res, exact, 1e-3)  # FORM and SORM are exact on a half-space
+    clipped = res.diagnostics["clipped_points"]
+    said = [m for m in res.messages if m.startswith("OpenTURNS was given g = -C")]
+    assert len(said) == (clipped > 0), res.messages
+    if start:  # a starting point at g = -inf: the gradient search has a way back
+        assert clipped > 0
+    if solver == "AbdoRackwitz":  # converged, and its message alone is no reason not to be
+        assert clipped > 0 and res.status == "converged", res.messages
+
+
+def test_a_limit_state_that_is_nan_far_in_its_failure_region_is_a_model_error():
+    problem, _, _ = infinite_beyond(value=np.nan)
+    with pytest.raises(robustrel.ModelError, match="NaN"):
+        robustrel.analyze(problem, "openturns-form")
+
+
+def test_sampling_counts_minus_infinity_as_a_failure():
+    """Crude Monte Carlo sees g = -inf as it is (a failure): its interval holds the truth."""
+    problem, exact, _ = infinite_beyond(beta=1.5, reach=2.5)
+    res = robustrel.analyze(problem, "openturns-mcs", seed=5, max_samples=20_000)
+    assert res.ci[0] <= exact <= res.ci[1], (res.ci, exact)

@@ -144,14 +144,8 @@ def test_two_actuator_reference_has_an_instability_branch(crude1):
     assert crude1.max_check_error < 1e-8
 
 
-_OT_RAISES = pytest.mark.xfail(strict=False, reason=(
-    "the OpenTURNS adapters raise a ModelError where a tracked mode is -inf (a sample whose "
-    "closed loop is not finite, far in the tails) instead of answering not_converged"))
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("method", [pytest.param("openturns-form", marks=_OT_RAISES),
-                                    pytest.param("openturns-sorm", marks=_OT_RAISES), "form"])
+@pytest.mark.parametrize("method", ["openturns-form", "openturns-sorm", "form"])
 def test_first_order_answers_are_right_or_not_converged(analyses1, crude1, method):
     """Never ``converged`` and wrong: a converged answer within 25 % of the crude interval."""
     pytest.importorskip("openturns")
@@ -259,8 +253,7 @@ def test_braced_sorm_and_importance_sampling_agree_with_a_million_crude_samples(
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method", [pytest.param("openturns-form", marks=_OT_RAISES),
-                                    pytest.param("openturns-sorm", marks=_OT_RAISES)])
+@pytest.mark.parametrize("method", ["openturns-form", "openturns-sorm"])
 def test_braced_openturns_instability_answers_even_when_a_search_fails(analyses2, method):
     """A mode's search that runs out of the physical domain is named and left out, and the
     answer is ``not_converged``: it is no reason to raise."""

@@ -59,9 +59,11 @@ from .translation import (
     stopped_at,
 )
 
-__all__ = ["FORM_BOUNDS", "KINK_JUMP", "WINDOW", "OpenTURNSFORM", "Search", "kink", "relevant",
-           "search_diagnostics", "search_messages", "union"]
+__all__ = ["FORM_BOUNDS", "KINK_JUMP", "WINDOW", "OpenTURNSFORM", "Search", "kink",
+           "note_clipping", "relevant", "search_diagnostics", "search_messages", "union"]
 
+#: How the message of :func:`note_clipping` begins.
+CLIPPING = "OpenTURNS was given g = -C"
 #: Closed ranges (``option_bounds``) of the FORM search's options (steps in standard
 #: deviations).
 FORM_BOUNDS = {"max_iterations": OT_COUNT, "gradient_step": (1e-12, 1.0)}
@@ -312,14 +314,19 @@ class OpenTURNSFORM(CheckedOptions, Backend):
         m = problem.n_components
         found: list[Search] = []
         errors: list[tuple[int, AnalysisError]] = []
+        lost = 0  # points given a stand-in value in the searches the answer leaves out
         for j in range(m):
             fn = SystemFunction(problem, backend or self.name, component=None if m == 1 else j)
             try:
-                found.append(self._run(problem, fn))
+                found.append(note_clipping(self._run(problem, fn)))
             except AnalysisError as exc:
+                clip = fn.clipping_message()
+                if clip:  # (the cause, OpenTURNS' message with its point, is kept)
+                    exc.args = (f"{exc.args[0]}; {clip}", *exc.args[1:])
                 if m == 1:
                     raise
                 errors.append((j, exc))
+                lost += fn.clipped
         if not found:
             raise errors[0][1]
         found.sort(key=lambda s: s.point.beta)
@@ -334,12 +341,15 @@ class OpenTURNSFORM(CheckedOptions, Backend):
                 notes += [f"{s.prefix}{t}" for t in s.messages] + [
                     f"{s.prefix}its search did not converge (beta = {s.point.beta:.4g}), and "
                     f"the answer leaves it out{NESTED}"]
+            left = {id(s) for s in kept or found}
+            lost += sum(s.function.clipped for s in found if id(s) not in left)
             found = kept or found
         for j, exc in errors:
             text = (f"component {j} ({problem.component_labels[j]}): its search failed, and "
                     f"the answer leaves it out: {exc}")
             why = _lost(problem, found, j, exc)
             (notes if why else failed).append(text + why)
+        found[0].diagnostics["clipped_points_left_out"] = lost
         return found, failed, notes
 
     @serialized
@@ -355,6 +365,26 @@ class OpenTURNSFORM(CheckedOptions, Backend):
             failure_probability=p, beta=beta_from_probability(p), design_points=tuple(points),
             importance=importance, messages=tuple([*failed, *search_messages(found), *notes]),
             diagnostics=search_diagnostics(found, system))
+
+
+def note_clipping(search: Search) -> Search:
+    """Put in a search's figures how many points OpenTURNS was given a finite stand-in for an
+    infinite limit state (:meth:`SystemFunction.finite_values`), and a message when there were
+    any (replacing an earlier one: SORM's curvatures come later).  The message does not change
+    the status: the failure set is the same.
+
+    Parameters
+    ----------
+    search : Search
+        The search (updated in place and returned).
+    """
+    fn = search.function
+    search.diagnostics["clipped_points"] = fn.clipped
+    text = fn.clipping_message()
+    if text:
+        search.messages[:] = [t for t in search.messages
+                              if not t.startswith(CLIPPING)] + [text]
+    return search
 
 
 def relevant(found: Sequence[Search]) -> list[Search]:
@@ -409,12 +439,17 @@ def union(problem: ReliabilityProblem, points: Sequence[DesignPoint],
     points : sequence of DesignPoint
         One per component.
     probabilities : sequence of float
-        Each component's probability.
+        Each component's probability.  A point of probability 0 (a search that stopped far
+        out, ``beta`` of 40 or more) adds nothing to the union, and its direction (infinite
+        where the search left a parameter's support) is left out of the system's.
     """
     if len(points) == 1:
         return float(probabilities[0]), dict(points[0].importance), {}
-    betas = [beta_from_probability(p) for p in probabilities]
-    system = series_system(betas, [dp.alpha for dp in points])
+    some = [i for i, p in enumerate(probabilities) if p > 0]
+    if not some:
+        return 0.0, dict(points[0].importance), {}
+    betas = [beta_from_probability(probabilities[i]) for i in some]
+    system = series_system(betas, [points[i].alpha for i in some])
     importance = dict(zip(problem.space.random_names, (system.alpha ** 2).tolist(), strict=True))
     return float(system.probability), importance, system.to_dict()
 
@@ -441,6 +476,8 @@ def search_diagnostics(found: Sequence[Search], system: Mapping[str, Any]) -> di
         The figures of their union (:func:`union`).
     """
     diag = dict(found[0].diagnostics)
+    diag["clipped_points"] = (sum(s.diagnostics.get("clipped_points", 0) for s in found)
+                              + diag.get("clipped_points_left_out", 0))
     if len(found) > 1:
         diag["components"] = [{"component": s.point.component, **s.diagnostics} for s in found]
         diag["series_system"] = dict(system)

@@ -33,6 +33,7 @@ from .analytical import (
     FORM_BOUNDS,
     OpenTURNSFORM,
     Search,
+    note_clipping,
     relevant,
     search_diagnostics,
     search_messages,
@@ -111,6 +112,7 @@ class OpenTURNSSORM(OpenTURNSFORM):
                                                      "form_probability": dp.probability}),
                     dict.fromkeys(("form", *FORMULAS), dp.probability), True)
         sres = self._curvatures(search)
+        note_clipping(search)  # (the gradient and Hessian may have met infinite values too)
         values: dict[str, float | None] = {"form": dp.probability}
         for f in FORMULAS:
             try:
@@ -156,10 +158,12 @@ class OpenTURNSSORM(OpenTURNSFORM):
         approximations: dict[str, float | None] = {}
         for f in ("form", *FORMULAS):
             each = [values[f] for _, values, _ in rows]
+            # (a point of probability 0 adds nothing, and its direction may be infinite)
+            some = [(v, dp.alpha) for v, dp in zip(each, points, strict=True) if v]
             approximations[f] = (None if any(v is None for v in each) else each[0]
-                                 if len(each) == 1 else series_probability(
-                                     [beta_from_probability(v) for v in each],  # type: ignore
-                                     [dp.alpha for dp in points]))
+                                 if len(each) == 1 else 0.0 if not some else series_probability(
+                                     [beta_from_probability(v) for v, _ in some],
+                                     [a for _, a in some]))
         kept = [row for s, row in zip(found, rows, strict=True) if s in near]
         searched = not failed and all(dp.converged for dp, _, _ in kept)
         status = ("converged" if searched and all(trusted for _, _, trusted in kept) else

@@ -9,8 +9,10 @@ Every call into OpenTURNS goes through :meth:`SystemFunction.guard`: an error ro
 (a :class:`ModelError` of the limit state, say) comes out as it was, although OpenTURNS turns it
 into its own ``RuntimeError`` on the way; any other exception from inside OpenTURNS becomes an
 :class:`AnalysisError` that names the back-end, the algorithm and the likely cause, with the
-original chained.  A value that is not finite is refused before it reaches OpenTURNS' linear
-algebra (a NaN Hessian makes LAPACK end the whole process).
+original chained.  No value that is not finite reaches OpenTURNS' linear algebra (a NaN Hessian
+makes LAPACK end the whole process): for the searches an infinite value is replaced by a finite
+one of the same sign (:meth:`SystemFunction.finite_values`), which leaves the failure set as it
+is, and a NaN is refused.
 
 The simulation algorithms are driven by :mod:`.simulation`.
 """
@@ -36,8 +38,8 @@ from robustrel.plugin import (
     standard_normal,
 )
 
-__all__ = ["FOREIGN_ERRORS", "FORMULAS", "OT_COUNT", "SOLVERS", "TOLERANCES", "CheckedOptions",
-           "SystemFunction", "interval", "joint_distribution", "stopped_at"]
+__all__ = ["CLIP_SCALE", "FOREIGN_ERRORS", "FORMULAS", "OT_COUNT", "SOLVERS", "TOLERANCES",
+           "CheckedOptions", "SystemFunction", "interval", "joint_distribution", "stopped_at"]
 
 #: Closed range of a count OpenTURNS takes (an unsigned integer: iterations, blocks, samples).
 OT_COUNT = (1, 1e15)
@@ -45,6 +47,11 @@ OT_COUNT = (1, 1e15)
 #: Exceptions from inside OpenTURNS that become an AnalysisError (robustrel's own pass through).
 FOREIGN_ERRORS = (RuntimeError, TypeError, ValueError, ArithmeticError, LookupError,
                   np.linalg.LinAlgError)
+
+
+#: The scale of the finite values that stand in for ``g = -inf`` and ``+inf`` in a search, as
+#: a multiple of ``|g|`` at the mean (:meth:`SystemFunction.finite_values`).
+CLIP_SCALE = 1e3
 
 
 #: The OpenTURNS solvers of a FORM search, the SORM formulas and the solvers' tolerances.
@@ -175,9 +182,12 @@ class SystemFunction:
     Attributes
     ----------
     finite : bool
-        Refuse values that are not finite (a :class:`ModelError`), for the searches and
-        Hessians whose linear algebra they would poison; off for sampling, which counts
-        ``g = -inf`` as a failure like any other.
+        Give OpenTURNS finite values only, for the searches and Hessians whose linear algebra
+        an infinite one would poison: ``g = -inf`` and ``+inf`` become finite values of the
+        same sign (:meth:`finite_values`), a NaN is a :class:`ModelError`; off for sampling,
+        which counts ``g = -inf`` as a failure like any other.
+    clipped : int
+        How many points got such a stand-in value.
     """
 
     def __init__(self, problem: ReliabilityProblem, backend: str = "openturns", *,
@@ -194,6 +204,8 @@ class SystemFunction:
         self.start: np.ndarray | None = None  # physical starting point of a search
         self.joint: ot.Distribution | None = None
         self.finite = False
+        self.clipped = 0
+        self.scale: float | None = None  # C of finite_values, worked out at its first use
 
     def full(self, xr: Any) -> np.ndarray:
         """Physical vectors (N, n_parameters) from values (N, n_random) of the random ones.
@@ -213,15 +225,10 @@ class SystemFunction:
         # one component's
         t0 = time.perf_counter()
         try:
-            g = (self.problem.system_g_x(self.full(xr)) if self.component is None
-                 else self.problem.g_u(self.problem.space.to_standard(self.full(xr)),
-                                       components=[self.component])[:, 0])
+            x = self.full(xr)
+            g = self._values(x)
             if self.finite and not np.isfinite(g).all():  # before OpenTURNS' LAPACK
-                bad = self.full(xr)[~np.isfinite(g)][0]
-                raise ModelError(
-                    f"{self.backend}: the limit state is not finite (g = "
-                    f"{g[~np.isfinite(g)][0]}) at x = {np.round(bad, 6).tolist()}; OpenTURNS "
-                    "cannot work with such values")
+                g = self.finite_values(x, g)
         except Exception as exc:  # OpenTURNS turns it into a RuntimeError; guard() restores it
             self.error = exc
             raise
@@ -231,6 +238,61 @@ class SystemFunction:
         if self.values is not None:
             self.values.append(g)
         return g
+
+    def _values(self, x: np.ndarray) -> np.ndarray:
+        """The (counted) values at physical points ``x``: the system's or the component's."""
+        if self.component is None:
+            return self.problem.system_g_x(x)
+        return self.problem.g_u(self.problem.space.to_standard(x),
+                                components=[self.component])[:, 0]
+
+    def finite_values(self, x: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """``g`` with ``-inf`` and ``+inf`` replaced by ``-C (1 + |u|^2 / 2)`` and
+        ``+C (1 + |u|^2 / 2)``, ``u`` the standard point; a NaN is a :class:`ModelError`.
+
+        The sign is kept, so the failure set ``g <= 0``, its nearest point (the design point)
+        and its probability are unchanged.  ``C`` is :data:`CLIP_SCALE` times ``|g|`` at the mean
+        (one counted evaluation, at the first stand-in value; 1 where that is 0 or not
+        finite).  The stand-in grows with ``|u|`` rather than being flat, so that a gradient
+        search that stepped into such a region (an unstable loop far in the tails) has a
+        slope that leads it back towards the mean instead of a zero gradient that stops it.
+
+        Parameters
+        ----------
+        x : ndarray, shape (N, n_parameters)
+            The physical points.
+        g : ndarray, shape (N,)
+            Their values.
+        """
+        if np.isnan(g).any():
+            bad = x[np.isnan(g)][0]
+            raise ModelError(
+                f"{self.backend}: the limit state is NaN at x = {np.round(bad, 6).tolist()}; "
+                "OpenTURNS cannot work with such values")
+        if self.scale is None:
+            g0 = float(self._values(self.base[None, :])[0])
+            self.points += 1
+            self.scale = CLIP_SCALE * abs(g0) if math.isfinite(g0) and g0 != 0 else 1.0
+        out = np.array(g, dtype=float)
+        inf = np.isinf(out)
+        with np.errstate(invalid="ignore", over="ignore"):
+            u = self.problem.space.to_standard(x[inf])
+            r2 = np.nan_to_num(np.einsum("ij,ij->i", u, u), nan=0.0, posinf=0.0)
+            size = np.minimum(self.scale * (1.0 + 0.5 * r2), 1e300)
+        out[inf] = np.sign(out[inf]) * size
+        self.clipped += int(inf.sum())
+        return out
+
+    def clipping_message(self) -> str | None:
+        """What :meth:`finite_values` did, in words; ``None`` where it did nothing."""
+        if not self.clipped:
+            return None
+        c = f"{self.scale:.3g}"
+        return (f"OpenTURNS was given g = -C (1 + |u|^2 / 2), C = {c}, in place of g = -inf "
+                f"(and +C (1 + |u|^2 / 2) in place of +inf) at {self.clipped} point"
+                f"{'s' if self.clipped != 1 else ''} where the limit state is infinite (for a "
+                "controlled structure, an unstable or not finite closed loop far in the tails, "
+                "where the RMS response is infinite); the failure set is unchanged")
 
     def cost_per_point(self) -> float | None:
         """Measured seconds per evaluated point, ``None`` before the first call."""
