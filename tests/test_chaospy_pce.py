@@ -109,7 +109,7 @@ def test_nonlinear_lognormal_against_monte_carlo():
     space = ParameterSpace({"a": lognormal(10, 2), "b": lognormal(2.5, 0.25)})
     problem = ReliabilityProblem(space, FunctionLimitState(lambda a, b: a - b**2, ["a", "b"]))
     _, x = space.sample(10**6, np.random.default_rng(2024))
-    p_mc = float(np.mean(problem.g_x(x)[:, 0] <= 0))  # ~5.06e-2, standard error 0.4 %
+    p_mc = float(np.mean(problem.system_g_x(x) <= 0))  # ~5.06e-2, standard error 0.4 %
     res = robustrel.analyze(problem, "chaospy-pce", seed=5, order=3)
     assert res.status == "converged", res.messages
     assert res.failure_probability == pytest.approx(p_mc, rel=0.03)
@@ -122,7 +122,7 @@ def test_sdof_lqr_rms_displacement():
     P(sigma_x > 0.018) under the LQR controller (1e5 samples: standard error 0.8 %)."""
     problem = sdof_problem("lqr", "rms_displacement")
     _, x = problem.space.sample(10**5, np.random.default_rng(1994))
-    p_mc = float(np.mean(problem.g_x(x)[:, 0] <= 0))
+    p_mc = float(np.mean(problem.system_g_x(x) <= 0))
     res = robustrel.analyze(problem, "chaospy-pce", seed=1, order=3)
     assert res.failure_probability == pytest.approx(p_mc, rel=0.10)
     assert res.status == "converged", res.messages
@@ -133,7 +133,11 @@ def test_sdof_lqr_rms_displacement():
 
 
 def test_sdof_kalman_stability_is_not_trusted():
-    res = robustrel.analyze(sdof_problem("kalman", "stability"), "chaospy-pce", seed=0, order=2)
+    """The surrogate's own validation distrusts it at p = 8e-7 (the core's check sample, which
+    would draw its cap of points at such a p, is left out: it is not what this test holds)."""
+    backend = robustrel.plugin.get_registry().create("chaospy-pce", order=2)
+    backend.sample_check = 0
+    res = backend.analyze(sdof_problem("kalman", "stability"), seed=0)
     assert res.status != "converged"
     assert any("cannot be trusted" in m for m in res.messages), res.messages
     assert res.diagnostics["validation"]["true_failures"] < 10

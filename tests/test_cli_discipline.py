@@ -124,6 +124,7 @@ class TinyMonteCarlo(Backend):
     name = "tinymc_test"
     method = "MCS"
     capabilities = Capabilities(series_systems=True)
+    sample_check = 0  # a crude sample itself: no check sample, as for 'mcs'
 
     def __init__(self) -> None:
         pass

@@ -65,11 +65,14 @@ def _check_numbers(tables: list[dict], records: list[dict]) -> None:
 def test_a_comparison_page_in_the_browser_holds_its_json_and_never_calls_consistent_disagreeing(
         browser, tmp_path, capsys):
     # 3000 crude samples: on the rare failures (lqr stability, p = 3.6e-4, for one) they do not
-    # converge, and their interval overlaps the consensus, importance sampling's interval
+    # converge, and their interval overlaps the consensus, importance sampling's interval.
+    # FORM's and SORM's check samples are capped at 2000 points: the page, not their power, is
+    # what this test holds
     out, js = tmp_path / "html", tmp_path / "rows.json"
     code = main(["compare", "spencer1994-sdof", "--controller", "all", "--limit-state", "all",
                  "--backends", "form,sorm,is,mcs", "--option", "mcs.max_samples=3000",
-                 "--option", "mcs.batch_size=3000", "--json", str(js), "--html", str(out),
+                 "--option", "mcs.batch_size=3000", "--option", "form.sample_check=2000",
+                 "--option", "sorm.sample_check=2000", "--json", str(js), "--html", str(out),
                  "--html-samples", "400"])
     assert code == 0
     page_path = out / report_filename("compare spencer1994-sdof")

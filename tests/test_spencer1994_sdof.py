@@ -84,7 +84,7 @@ def test_table5_lqr_strong_curvature_formulas():
 def test_table5_lqr_only_the_paraboloid_lands_on_monte_carlo():
     problem = sp.sdof_problem("lqr", "rms_displacement")
     _, x = problem.space.sample(200_000, np.random.default_rng(1994))
-    p = float(np.mean(problem.g_x(x)[:, 0] <= 0))
+    p = float(np.mean(problem.system_g_x(x) <= 0))
     se = float(np.sqrt(p * (1 - p) / len(x)))
     ap = robustrel.analyze(problem, "sorm", n_probes=0).design_points[0].details["sorm"]
     assert abs(ap["paraboloid"] - p) <= 4 * se, (ap, p, se)
