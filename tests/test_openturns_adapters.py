@@ -367,3 +367,20 @@ def test_sampling_counts_minus_infinity_as_a_failure():
     problem, exact, _ = infinite_beyond(beta=1.5, reach=2.5)
     res = robustrel.analyze(problem, "openturns-mcs", seed=5, max_samples=20_000)
     assert res.ci[0] <= exact <= res.ci[1], (res.ci, exact)
+
+
+def test_openturns_own_warnings_stay_off_the_terminal_and_its_log_is_restored(capfd):
+    """A search that runs out of iterations is reported in the answer's messages; OpenTURNS'
+    own "WRN - AbdoRackwitz ..." line (in terminal colours) does not reach standard error, and
+    its log flags are as they were after."""
+    import openturns as ot
+
+    space = robustrel.ParameterSpace({"a": robustrel.normal(0, 1), "b": robustrel.normal(0, 1)})
+    problem = robustrel.ReliabilityProblem(space, robustrel.FunctionLimitState(
+        lambda a, b: 3.0 - a - 0.2 * b**2, ["a", "b"]))
+    flags = ot.Log.Flags()
+    result = robustrel.analyze(problem, "openturns-form", max_iterations=1)
+    assert result.status == "not_converged"
+    assert any("ran out of its budget of 1 iterations" in m for m in result.messages)
+    assert "WRN" not in capfd.readouterr().err
+    assert ot.Log.Flags() == flags

@@ -52,7 +52,7 @@ import openturns as ot
 
 from robustrel.plugin import TimeBudget, clopper_pearson
 
-from .translation import SystemFunction, _estimate, interval
+from .translation import SystemFunction, _estimate, interval, quiet_warnings
 
 __all__ = ["OPENTURNS_STATE", "PILOT_FAILURES", "PLAN_MARGIN", "STALLED_LEVELS", "Stage",
            "fitted_block", "importance_sample", "openturns_random", "run_subset", "serialized",
@@ -330,7 +330,7 @@ def run_subset(algo: Any, fn: SystemFunction, what: str,
     if clock.max_time_s is not None:
         algo.setMaximumTimeDuration(max(clock.remaining, 1e-6))
     t0 = time.perf_counter()
-    with fn.guard(what, tolerated=interrupted):
+    with fn.guard(what, tolerated=interrupted), quiet_warnings():
         algo.run()
     n = fn.points
     clock.record(n, time.perf_counter() - t0)

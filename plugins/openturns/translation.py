@@ -39,7 +39,8 @@ from robustrel.plugin import (
 )
 
 __all__ = ["CLIP_SCALE", "FOREIGN_ERRORS", "FORMULAS", "OT_COUNT", "SOLVERS", "TOLERANCES",
-           "CheckedOptions", "SystemFunction", "interval", "joint_distribution", "stopped_at"]
+           "CheckedOptions", "SystemFunction", "interval", "joint_distribution", "quiet_warnings",
+           "stopped_at"]
 
 #: Closed range of a count OpenTURNS takes (an unsigned integer: iterations, blocks, samples).
 OT_COUNT = (1, 1e15)
@@ -52,6 +53,21 @@ FOREIGN_ERRORS = (RuntimeError, TypeError, ValueError, ArithmeticError, LookupEr
 #: The scale of the finite values that stand in for ``g = -inf`` and ``+inf`` in a search, as
 #: a multiple of ``|g|`` at the mean (:meth:`SystemFunction.finite_values`).
 CLIP_SCALE = 1e3
+
+
+@contextlib.contextmanager
+def quiet_warnings() -> Iterator[None]:
+    """OpenTURNS' own warnings off while one of its algorithms runs, and back as they were
+    after: its log writes them to standard error in terminal colours ("WRN - AbdoRackwitz
+    algorithm failed ..."), where the adapters report what failed in the answer's messages.
+    Its errors stay on.  (The log is process-wide: the adapters run OpenTURNS under their
+    process-wide lock.)"""
+    flags = ot.Log.Flags()
+    ot.Log.Show(flags & ~ot.Log.WARN)
+    try:
+        yield
+    finally:
+        ot.Log.Show(flags)
 
 
 #: The OpenTURNS solvers of a FORM search, the SORM formulas and the solvers' tolerances.
@@ -327,7 +343,7 @@ class SystemFunction:
         what : str
             The algorithm, for messages (``"OpenTURNS FORM with the Cobyla solver"``).
         """
-        with self.guard(what):
+        with self.guard(what), quiet_warnings():
             algo.run()
 
     @contextlib.contextmanager
