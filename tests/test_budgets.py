@@ -55,7 +55,7 @@ def test_mcs_stops_at_its_time_budget_with_its_estimate():
     n = _assert_stopped_by_the_clock(res, BUDGET_S)
     # the budget went into sampling, to within one point: a batch takes at most a quarter of
     # the time left (one point at least), and here the cost per point is known exactly
-    assert res.diagnostics["seconds_per_point"] == COST
+    assert res.diagnostics["per_point_s"] == COST
     assert res.diagnostics["sampling_s"] == n * COST
     assert BUDGET_S <= n * COST < BUDGET_S + COST
     assert res.n_evaluations >= n

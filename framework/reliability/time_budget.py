@@ -161,4 +161,4 @@ class TimeBudget:
     def diagnostics(self) -> dict[str, Any]:
         """What the clock saw, for a result's diagnostics."""
         return {"max_time_s": self.max_time_s, "time_budget_exhausted": self.ran_out,
-                "sampling_s": self.seconds, "seconds_per_point": self.per_point()}
+                "sampling_s": self.seconds, "per_point_s": self.per_point()}
