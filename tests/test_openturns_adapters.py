@@ -291,10 +291,15 @@ def test_one_min_of_two_branches_with_a_near_second_branch_is_caught_by_the_core
     right_or_not_converged(res, exact, 0.1)
 
 
-@pytest.mark.xfail(reason="only the core's check sample can see the second branch of one "
-                          "function, and it does not reliably at p = 2.3e-3 (42 % low): for "
-                          "the engineer strengthening that check", strict=False)
-@pytest.mark.parametrize("method", ["openturns-form", "openturns-sorm", "openturns-is"])
+_FAR_BRANCH_MISSED = pytest.mark.xfail(
+    reason="only the core's check sample can see the second branch of one function, and it "
+    "does not reliably at p = 2.3e-3 (42 % low, a factor 1.7: less than the factor 2 its "
+    "stated power is for): for the engineer strengthening that check", strict=False)
+
+
+@pytest.mark.parametrize("method", [pytest.param("openturns-form", marks=_FAR_BRANCH_MISSED),
+                                    pytest.param("openturns-sorm", marks=_FAR_BRANCH_MISSED),
+                                    "openturns-is"])
 def test_one_min_of_two_branches_with_a_far_second_branch(method):
     exact = 1.0 - stats.norm.cdf(3.0) * stats.norm.cdf(3.1)
     res = robustrel.analyze(two_branches(3.0, 3.1, components=False), method, seed=4)
