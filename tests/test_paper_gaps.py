@@ -77,6 +77,31 @@ def test_the_terminal_table_marks_and_explains_each_gap(threedof):
     notes = [line for line in text.splitlines() if line.startswith("  [") or
              line.startswith("      ")]
     assert notes and max(map(len, notes)) <= 100
+    # Tables 9 and 10 hold their loops' instability (Table 8), series against series
+    nesting = [line for line in text.split("\n\n") if "Nesting, P(this table)" in line]
+    assert len(nesting) == 2 and all("Table 8" in n and n.rstrip().endswith("holds")
+                                     for n in nesting), nesting
+
+
+def test_the_nesting_line_reads_the_series_probability_wherever_a_table_keeps_it():
+    """Table 9 keeps its series probability on the beta row, Table 8 in a series row, Table 5 on
+    the p row; a cell below its loop's instability is an error of ours, whatever the paper."""
+    def cell(table, quantity, computed, **extra):
+        return Record(table, "c", quantity, paper=computed, computed=computed, extra=extra)
+
+    stability = [cell("8", "p", 0.010, design_point=1),
+                 cell("8", "p", 0.013, design_point="series", importance_sampling_p=0.014)]
+    holds = format_records([*stability, cell("9", "p", 0.0104),
+                            cell("9", "beta", 2.3, system_p=0.0135, n_design_points=4,
+                                 system_beta=2.21)])
+    assert "c: 0.0135 >= 0.013: holds" in " ".join(holds.split())
+    broken = format_records([*stability, cell("9", "p", 0.0104),
+                             cell("9", "beta", 2.3, system_p=0.0123, n_design_points=1,
+                                  system_beta=2.25)])
+    assert "c: 0.0123 < 0.013: BROKEN for c: an error of ours" in " ".join(broken.split())
+    sdof = format_records([cell("4", "p", 3.6e-4, system_p=3.6e-4),
+                           cell("5", "p", 0.14, system_p=0.1413)])
+    assert "Table 4), series systems: c: 0.1413 >= 3.6000e-04: holds" in " ".join(sdof.split())
 
 
 def test_the_json_records_carry_the_verdict(sdof):

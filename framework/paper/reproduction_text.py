@@ -47,13 +47,15 @@ _NESTED_IN = {"5": "4", "6": "4", "9": "8", "10": "8"}
 
 
 def _system_p(records: Sequence[Record], table: str, controller: str) -> float | None:
-    """The series-system probability of one cell: its ``system_p``, or a series row's p."""
-    for r in records:
-        if r.table == table and r.controller == controller and r.quantity == "p":
-            if "system_p" in r.extra:
-                return float(r.extra["system_p"])
-            if r.extra.get("design_point") == "series":
-                return float(r.computed)
+    """The series-system probability of one cell: the ``system_p`` of any of its rows (the p
+    row of Tables 5 and 6, the beta row of Tables 9 and 10), or a series row's p (Table 8)."""
+    cell = [r for r in records if r.table == table and r.controller == controller]
+    for r in cell:
+        if "system_p" in r.extra:
+            return float(r.extra["system_p"])
+    for r in cell:
+        if r.quantity == "p" and r.extra.get("design_point") == "series":
+            return float(r.computed)
     return None
 
 
