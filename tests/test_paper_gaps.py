@@ -4,6 +4,7 @@ and the tolerances themselves, on hand-built records."""
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 from scipy import stats
@@ -78,9 +79,9 @@ def test_the_terminal_table_marks_and_explains_each_gap(threedof):
              line.startswith("      ")]
     assert notes and max(map(len, notes)) <= 100
     # Tables 9 and 10 hold their loops' instability (Table 8), series against series
-    nesting = [line for line in text.split("\n\n") if "Nesting, P(this table)" in line]
-    assert len(nesting) == 2 and all("Table 8" in n and n.rstrip().endswith("holds")
-                                     for n in nesting), nesting
+    nesting = re.findall(r"Nesting, P\(this table\) >= P\(instability, Table (\d+)\), series "
+                         r"systems: .*?: (holds|BROKEN)", " ".join(text.split()))
+    assert nesting == [("8", "holds"), ("8", "holds")], nesting
 
 
 def test_the_nesting_line_reads_the_series_probability_wherever_a_table_keeps_it():
