@@ -314,9 +314,10 @@ class OpenTURNSFORM(CheckedOptions, Backend):
         m = problem.n_components
         found: list[Search] = []
         errors: list[tuple[int, AnalysisError]] = []
-        lost = 0  # points given a stand-in value in the searches the answer leaves out
+        functions: list[SystemFunction] = []  # every search's, those left out included
         for j in range(m):
             fn = SystemFunction(problem, backend or self.name, component=None if m == 1 else j)
+            functions.append(fn)
             try:
                 found.append(note_clipping(self._run(problem, fn)))
             except AnalysisError as exc:
@@ -326,7 +327,6 @@ class OpenTURNSFORM(CheckedOptions, Backend):
                 if m == 1:
                     raise
                 errors.append((j, exc))
-                lost += fn.clipped
         if not found:
             raise errors[0][1]
         found.sort(key=lambda s: s.point.beta)
@@ -341,15 +341,15 @@ class OpenTURNSFORM(CheckedOptions, Backend):
                 notes += [f"{s.prefix}{t}" for t in s.messages] + [
                     f"{s.prefix}its search did not converge (beta = {s.point.beta:.4g}), and "
                     f"the answer leaves it out{NESTED}"]
-            left = {id(s) for s in kept or found}
-            lost += sum(s.function.clipped for s in found if id(s) not in left)
             found = kept or found
         for j, exc in errors:
             text = (f"component {j} ({problem.component_labels[j]}): its search failed, and "
                     f"the answer leaves it out: {exc}")
             why = _lost(problem, found, j, exc)
             (notes if why else failed).append(text + why)
-        found[0].diagnostics["clipped_points_left_out"] = lost
+        # points given a stand-in value in the searches the answer leaves out
+        found[0].diagnostics["clipped_points_left_out"] = (
+            sum(fn.clipped for fn in functions) - sum(s.function.clipped for s in found))
         return found, failed, notes
 
     @serialized
