@@ -88,6 +88,7 @@ nav:
           - decisions/0021-several-design-points-of-one-function.md
           - decisions/0022-folders-and-layers-held-by-import-linter.md
           - decisions/0023-rms-limit-states-carry-their-instability.md
+          - decisions/0024-chunked-sampling-on-any-executor.md
   - Reference:
       - API: reference/api.md
       - Problem-file schema: problem-files.md

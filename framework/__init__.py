@@ -32,6 +32,7 @@ from robustrel.errors import (
     ResultError,
     RobustrelError,
 )
+from robustrel.execution.executors import Executor, make_executor
 from robustrel.limit_states.limit_state import (
     EvaluationCounter,
     FunctionLimitState,
@@ -71,6 +72,8 @@ __version__ = "0.1.0"
 __all__ = [  # noqa: RUF022 (grouped, not sorted)
     # Analysing a problem
     "analyze", "backends", "ReliabilityProblem", "load_problem_file",
+    # Where it runs
+    "make_executor", "Executor",
     # Random parameters
     "ParameterSpace", "Parameter", "normal", "lognormal", "uniform", "truncated_normal",
     "deterministic", "marginal", "Domain", "positive", "nonnegative",

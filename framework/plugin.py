@@ -19,6 +19,10 @@ source.  What is here:
 - the option ranges :data:`COUNT`, :data:`POSITIVE` and :data:`PROBABILITY` for
   ``option_bounds``, and :class:`TimeBudget`, the clock of a sampling analysis with a time
   budget (``max_time_s``: batches sized to the time left, the time-out, its diagnostics);
+- sampling in seeded chunks, the same answer on any number of workers and resumable from a
+  checkpoint: :func:`run_chunks` (with :class:`Chunk`, :class:`Tally`, :func:`chunk_root`,
+  :func:`chunk_sizes`), and a crude sample's CDF over chunks (:func:`cdf_summary`,
+  :func:`merged_cdf`);
 - :func:`progress`: a progress bar for a long loop (``with progress(total, "mcs") as bar:`` and
   ``bar.update(n)``), drawn on standard error only when that is a terminal.
 
@@ -28,15 +32,18 @@ source.  What is here:
 from __future__ import annotations
 
 from robustrel.errors import AnalysisError, CapabilityError, ModelError, RobustrelError
+from robustrel.execution.chunks import Chunk, Tally, chunk_root, chunk_sizes, run_chunks
 from robustrel.hookspecs import hookimpl
 from robustrel.reliability.backend import Backend, Capabilities
 from robustrel.reliability.backend_registry import BackendRegistry
 from robustrel.reliability.design_point import DesignPoint
 from robustrel.reliability.estimators import (
     beta_from_probability,
+    cdf_summary,
     check_sampling_budget,
     clopper_pearson,
     empirical_cdf,
+    merged_cdf,
 )
 from robustrel.reliability.options import COUNT, POSITIVE, PROBABILITY
 from robustrel.reliability.problem import ReliabilityProblem
@@ -57,22 +64,29 @@ __all__ = [
     "BackendRegistry",
     "Capabilities",
     "CapabilityError",
+    "Chunk",
     "DesignPoint",
     "ModelError",
     "ReliabilityProblem",
     "ReliabilityResult",
     "RobustrelError",
     "SeriesSystem",
+    "Tally",
     "TimeBudget",
     "beta_from_probability",
+    "cdf_summary",
     "check_sampling_budget",
     "check_time_budget",
+    "chunk_root",
+    "chunk_sizes",
     "clopper_pearson",
     "empirical_cdf",
     "get_registry",
     "hookimpl",
+    "merged_cdf",
     "progress",
     "register_plugin",
+    "run_chunks",
     "series_probability",
     "series_system",
     "standard_normal",

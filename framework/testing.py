@@ -144,7 +144,14 @@ def _fresh(backend: Backend) -> Backend:
     return type(backend)(**backend.get_options())
 
 
-def _run(backend: Backend, problem: ReliabilityProblem, seed: int = 12345) -> ReliabilityResult:
+#: The seed of the reference checks, and of the second try a sampled answer outside its
+#: interval gets: a 95 % interval misses the exact value of a right answer one time in twenty,
+#: a second independent miss one time in four hundred, while a biased back-end misses both.
+FIRST_SEED, SECOND_SEED = 12345, 54321
+
+
+def _run(backend: Backend, problem: ReliabilityProblem, seed: int = FIRST_SEED
+         ) -> ReliabilityResult:
     return _fresh(backend).analyze(problem, seed=seed)
 
 
@@ -174,6 +181,11 @@ def _reference_check(case: ReferenceCase) -> Callable[[Backend], None]:
         if res.status != "converged" and res.ci is None and not backend.capabilities.rare_events:
             return  # an honest 'cannot be trusted' is acceptable for a non-rare-event method
         why = _accurate(backend, case, res)
+        if why and res.ci is not None:  # a sampled answer: once more, with a second seed
+            again = _run(backend, case.build(), seed=SECOND_SEED)
+            if again.status != "failed" and _accurate(backend, case, again) is None:
+                return
+            why += f"; with a second seed as well ({again.failure_probability:.4g})"
         if why:
             raise AssertionError(f"reference_{case.name} ({backend.name}): {why}")
 

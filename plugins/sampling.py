@@ -31,16 +31,22 @@ from robustrel.plugin import (
     PROBABILITY,
     Backend,
     Capabilities,
+    Chunk,
     ModelError,
     ReliabilityProblem,
     ReliabilityResult,
+    Tally,
     TimeBudget,
     beta_from_probability,
+    cdf_summary,
+    chunk_root,
+    chunk_sizes,
     clopper_pearson,
-    empirical_cdf,
     get_registry,
     hookimpl,
+    merged_cdf,
     progress,
+    run_chunks,
 )
 
 __all__ = ["ImportanceSampling", "MonteCarlo", "beta_from_log", "clipped_estimate",
@@ -92,23 +98,14 @@ class MonteCarlo(Backend):
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         self.validate_options()  # again: an option may have been changed since construction
         clock = TimeBudget(self.max_time_s, self.batch_size)
-        n = k = 0
-        values: list[np.ndarray] = []
-        cov = np.inf
         least = min(int(self.batch_size), int(self.max_samples))  # trusted c.o.v. (see below)
+        tally = _FailureCount(self.target_cov, least, self.confidence)
         with progress(self.max_samples, "mcs", unit="sample") as bar:
-            while n < self.max_samples:  # at least one batch, also when the time is out
-                m = clock.next_batch(self.max_samples - n)
-                with clock.batch(m):
-                    g = problem.system_g_u(rng.standard_normal((m, problem.n_random)))
-                values.append(g)
-                n += m
-                bar.update(m)
-                k += int(np.count_nonzero(g <= 0))
-                p = k / n
-                cov = np.sqrt((1 - p) / (n * p)) if k else np.inf
-                if (cov <= self.target_cov and n >= least) or clock.out():
-                    break
+            run = run_chunks(_crude_chunk, problem, None,
+                             sizes=chunk_sizes(self.max_samples, self.batch_size),
+                             root=chunk_root(rng), tally=tally, label="mcs", bar=bar,
+                             clock=clock if self.max_time_s is not None else None)
+        n, k, cov = tally.n, tally.k, tally.cov
         p = k / n
         ci = clopper_pearson(k, n, self.confidence)
         messages = []
@@ -124,8 +121,39 @@ class MonteCarlo(Backend):
             method=self.method, backend=self.name, status=status, failure_probability=p,
             beta=beta_from_probability(p), ci=ci, messages=tuple(messages),
             diagnostics={"n_samples": n, "n_failures": k, "cov": float(cov),
+                         "n_chunks": run.used, "n_discarded_chunks": run.discarded,
                          **clock.diagnostics()},
-            cdf=empirical_cdf(np.concatenate(values)))
+            cdf=merged_cdf(tally.cdfs))
+
+
+def _crude_chunk(problem: ReliabilityProblem, extra: None, chunk: Chunk) -> dict[str, Any]:
+    """One chunk of crude Monte Carlo: its failures and its values' order statistics."""
+    g = problem.system_g_u(chunk.generator().standard_normal((chunk.size, problem.n_random)))
+    return {"k": int(np.count_nonzero(g <= 0)), "cdf": cdf_summary(g)}
+
+
+class _FailureCount(Tally):
+    """Failures in the chunks so far; done at the target c.o.v. on at least ``least`` points."""
+
+    def __init__(self, target_cov: float, least: int, confidence: float) -> None:
+        self.target_cov, self.least, self.confidence = target_cov, least, confidence
+        self.n = self.k = 0
+        self.cov = math.inf
+        self.cdfs: list[dict[str, Any]] = []
+
+    def add(self, value: dict[str, Any]) -> None:
+        self.k += int(value["k"])
+        self.n += int(value["cdf"]["n"])
+        self.cdfs.append(value["cdf"])
+        p = self.k / self.n
+        self.cov = math.sqrt((1 - p) / (self.n * p)) if self.k else math.inf
+
+    def done(self) -> bool:
+        return self.cov <= self.target_cov and self.n >= self.least
+
+    def summary(self) -> str:
+        lo, hi = clopper_pearson(self.k, self.n, self.confidence)
+        return f"p {self.k / self.n:.3g} [{lo:.3g}, {hi:.3g}]"
 
 
 class ImportanceSampling(Backend):
@@ -226,27 +254,14 @@ class ImportanceSampling(Backend):
         search_s = clock.elapsed  # on the budget's clock, as the budget charges it
         problem.counter.add(form.n_evaluations)  # the search is part of this analysis' cost
         centres, logw = self._mixture(problem, form)
-        q = problem.n_random
-        n = 0
-        log_s1 = log_s2 = -math.inf  # logs of the sums of the weights and of their squares
-        log_p, cov = -math.inf, math.inf
         least = min(int(self.batch_size), int(self.max_samples))  # trusted c.o.v.
+        tally = _WeightSums(self.target_cov, least)
         with progress(self.max_samples, "is", unit="sample") as bar:
-            while n < self.max_samples:  # at least one batch, also when the time is out
-                m = clock.next_batch(self.max_samples - n)
-                with clock.batch(m):
-                    which = rng.choice(len(centres), size=m, p=np.exp(logw))
-                    u = centres[which] + rng.standard_normal((m, q))
-                    g = problem.system_g_u(u)
-                lw = log_importance_weights(u[g <= 0], centres, logw)  # the failures' weights
-                if lw.size:
-                    log_s1 = float(np.logaddexp(log_s1, special.logsumexp(lw)))
-                    log_s2 = float(np.logaddexp(log_s2, special.logsumexp(2.0 * lw)))
-                n += m
-                bar.update(m)
-                log_p, cov = log_importance_estimate(log_s1, log_s2, n)
-                if (cov <= self.target_cov and n >= least) or clock.out():
-                    break
+            run = run_chunks(_importance_chunk, problem, (centres, logw),
+                       sizes=chunk_sizes(self.max_samples, self.batch_size),
+                       root=chunk_root(rng), tally=tally, label="is", bar=bar,
+                       clock=clock if self.max_time_s is not None else None)
+        n, log_p, cov = tally.n, tally.log_p, tally.cov
         status, messages = "converged", list(form.messages)
         p, log_p, ci, log_ci = clipped_estimate(log_p, cov, self.confidence, messages)
         if cov > self.target_cov or n < least:
@@ -263,10 +278,49 @@ class ImportanceSampling(Backend):
             design_points=form.design_points, importance=dict(form.importance),
             messages=tuple(messages),
             diagnostics={"n_samples": n, "cov": float(cov), "n_centres": len(centres),
+                         "n_chunks": run.used, "n_discarded_chunks": run.discarded,
                          "log_ci": log_ci, "design_point_evaluations": form.n_evaluations,
                          "design_point_s": search_s,
                          "form_probability": form.failure_probability,
                          "form_log_probability": form.log_probability, **clock.diagnostics()})
+
+
+def _importance_chunk(problem: ReliabilityProblem, extra: tuple[np.ndarray, np.ndarray],
+                      chunk: Chunk) -> dict[str, float]:
+    """One chunk of importance sampling: the logs of its failures' weight sums."""
+    centres, logw = extra
+    gen = chunk.generator()
+    which = gen.choice(len(centres), size=chunk.size, p=np.exp(logw))
+    u = centres[which] + gen.standard_normal((chunk.size, problem.n_random))
+    g = problem.system_g_u(u)
+    lw = log_importance_weights(u[g <= 0], centres, logw)  # the failures' weights
+    if not lw.size:
+        return {"n": chunk.size, "log_s1": -math.inf, "log_s2": -math.inf}
+    return {"n": chunk.size, "log_s1": float(special.logsumexp(lw)),
+            "log_s2": float(special.logsumexp(2.0 * lw))}
+
+
+class _WeightSums(Tally):
+    """Sums of the failures' weights and of their squares, in logs, over the chunks so far."""
+
+    def __init__(self, target_cov: float, least: int) -> None:
+        self.target_cov, self.least = target_cov, least
+        self.n = self.chunks = 0
+        self.log_s1 = self.log_s2 = -math.inf
+        self.log_p, self.cov = -math.inf, math.inf
+
+    def add(self, value: dict[str, float]) -> None:
+        self.n += int(value["n"])
+        self.chunks += 1
+        self.log_s1 = float(np.logaddexp(self.log_s1, value["log_s1"]))
+        self.log_s2 = float(np.logaddexp(self.log_s2, value["log_s2"]))
+        self.log_p, self.cov = log_importance_estimate(self.log_s1, self.log_s2, self.n)
+
+    def done(self) -> bool:
+        return self.cov <= self.target_cov and self.n >= self.least
+
+    def summary(self) -> str:
+        return f"p {math.exp(self.log_p):.3g}, c.o.v. {self.cov:.2g}"
 
 
 def log_importance_weights(u: np.ndarray, centres: np.ndarray, logw: np.ndarray) -> np.ndarray:

@@ -104,8 +104,10 @@ def _is_right(name: str, res: robustrel.ReliabilityResult, exact: float | None) 
     its interval, widened by 10 %, holds the exact value."""
     if exact is None:
         return False
-    if name == "far-tail-beta-40":
-        return abs(res.log_probability - exact) <= math.log(1.1)
+    if name == "far-tail-beta-40":  # the same rule, in logs (p is below the float range)
+        lo, hi = res.diagnostics.get("log_ci", (math.nan, math.nan))
+        return (abs(res.log_probability - exact) <= math.log(1.1)
+                or lo - math.log(1.1) <= exact <= hi + math.log(1.1))
     p = res.failure_probability
     if exact == 0.0:
         return p == 0.0 or res.log_probability < -700

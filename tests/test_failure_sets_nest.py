@@ -50,10 +50,14 @@ def test_rms_components_are_the_target_then_every_mode(kalman):
 
 
 def test_importance_sampling_interval_holds_the_instability_probability(kalman):
-    space, loop, _, stab = kalman
+    space, loop, stability, _ = kalman
     rms = robustrel.RMSResponse(loop, "x", 1.0)
     res = robustrel.analyze(robustrel.ReliabilityProblem(space, rms), "is", seed=5)
-    assert res.ci[1] >= stab.failure_probability
+    inner = robustrel.analyze(robustrel.ReliabilityProblem(space, stability), "is", seed=5)
+    # the same seed draws the same points round the same design points: every unstable one
+    # fails the RMS limit state too
+    assert res.failure_probability >= inner.failure_probability
+    assert res.ci[1] >= inner.failure_probability
 
 
 def test_a_pair_whose_probabilities_do_not_nest_is_flagged(kalman):

@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from robustrel.errors import CapabilityError
+from robustrel.execution.executors import Executor
 from robustrel.reliability.problem import ReliabilityProblem
 from robustrel.reliability.registry import get_registry
 from robustrel.reliability.results import ReliabilityResult
@@ -14,7 +15,8 @@ __all__ = ["analyze", "backends"]
 
 
 def analyze(problem: ReliabilityProblem, method: str = "sorm", *, seed: int | None = None,
-            require: str | Sequence[str] = (), **options: Any) -> ReliabilityResult:
+            require: str | Sequence[str] = (), executor: Executor | None = None,
+            checkpoint: Any = None, **options: Any) -> ReliabilityResult:
     """Analyse a reliability problem with the registered back-end ``method``.
 
     Parameters
@@ -29,6 +31,11 @@ def analyze(problem: ReliabilityProblem, method: str = "sorm", *, seed: int | No
         Capability, or capabilities, the answer must have (``"design_point"``,
         ``"importance_factors"``, ``"rare_events"``, ``"cdf"``, ``"correlated_inputs"``,
         ``"series_systems"``).
+    executor : Executor, optional
+        Where its sampling runs (:func:`robustrel.execution.executors.make_executor`: local
+        processes or a Dask cluster); the answer is the same on any.
+    checkpoint : str or Path, optional
+        A file its finished sampling chunks are written to, to resume from after a kill.
     **options
         Options of the back-end; an unknown option raises ``TypeError``.
 
@@ -46,7 +53,7 @@ def analyze(problem: ReliabilityProblem, method: str = "sorm", *, seed: int | No
     backend = get_registry().create(method, **options)
     for capability in _capabilities(require):
         backend.require(capability)
-    return backend.analyze(problem, seed=seed)
+    return backend.analyze(problem, seed=seed, executor=executor, checkpoint=checkpoint)
 
 
 def _capabilities(require: Any) -> tuple[str, ...]:

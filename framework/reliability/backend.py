@@ -11,8 +11,11 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import inspect
+import json
 import math
+import os
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
@@ -21,6 +24,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from robustrel.errors import AnalysisError, CapabilityError, ModelError, ResultError, RobustrelError
+from robustrel.execution.checkpoints import Checkpoint, fingerprint
+from robustrel.execution.chunks import recording
+from robustrel.execution.executors import Executor, using
 from robustrel.reliability.options import check_option_names, validate_options
 from robustrel.reliability.problem import ReliabilityProblem
 from robustrel.reliability.result_checks import CheckReport, check_answer
@@ -119,7 +125,10 @@ class Backend(ABC):
                 f"{self.capabilities.as_list()}"
             )
 
-    def analyze(self, problem: ReliabilityProblem, *, seed: int | None = None) -> ReliabilityResult:
+    def analyze(self, problem: ReliabilityProblem, *, seed: int | None = None,
+                executor: Executor | None = None,
+                checkpoint: str | os.PathLike[str] | Checkpoint | None = None
+                ) -> ReliabilityResult:
         """Run the analysis and return its frozen, fully stamped result.
 
         Parameters
@@ -127,6 +136,13 @@ class Backend(ABC):
         problem : ReliabilityProblem
         seed : int, optional
             Seed of the random generator handed to ``_analyze`` (sampling back-ends).
+        executor : Executor, optional
+            Where the chunks of its sampling run (:func:`robustrel.execution.executors.
+            make_executor`); by default the current executor, serial unless a caller chose
+            one.  The answer is the same on any executor.
+        checkpoint : str, Path or Checkpoint, optional
+            A file the finished chunks of its sampling are written to; an analysis given the
+            file of a killed run resumes from it.  Needs a seed.
 
         Raises
         ------
@@ -144,9 +160,11 @@ class Backend(ABC):
             raise ModelError(f"seed must be a non-negative integer or None, got {seed!r}")
         counted = problem.fresh()  # this analysis' own counter and limit-state memory
         rng = np.random.default_rng(seed)
+        record = self._checkpoint(problem, seed, checkpoint)
         t0 = time.perf_counter()
         try:
-            result = self._analyze(counted, rng)
+            with using(executor), recording(*record):
+                result = self._analyze(counted, rng)
         except AnalysisError as exc:
             if exc.result is not None:
                 exc.result = self._stamp(exc.result, counted, t0, seed)
@@ -166,6 +184,23 @@ class Backend(ABC):
                                 "instead of a ReliabilityResult")
         result = self._checked(result, counted, seed, time.perf_counter() - t0)
         return self._stamp(result, counted, t0, seed)
+
+    def _checkpoint(self, problem: ReliabilityProblem, seed: int | None,
+                    checkpoint: str | os.PathLike[str] | Checkpoint | None
+                    ) -> tuple[Checkpoint | None, str]:
+        """The checkpoint of this analysis and its section's name in it."""
+        if checkpoint is None:
+            return None, ""
+        if seed is None:
+            raise ModelError(f"back-end {self.name!r}: a checkpoint needs a seed (the chunks "
+                             "written are those of one seed); pass seed=...")
+        print_ = fingerprint(problem)
+        if not isinstance(checkpoint, Checkpoint):
+            checkpoint = Checkpoint(checkpoint, {"seed": seed, "problem": print_})
+        options = json.dumps({k: _plain(v) for k, v in self.get_options().items()},
+                             sort_keys=True, default=repr)
+        digest = hashlib.sha256(options.encode()).hexdigest()[:12]
+        return checkpoint, f"{print_}/{self.name}/{digest}"
 
     def _checked(self, result: ReliabilityResult, problem: ReliabilityProblem,
                  seed: int | None, elapsed: float) -> ReliabilityResult:

@@ -8,6 +8,7 @@ check of a sampling budget.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from scipy import special, stats
@@ -84,6 +85,53 @@ def empirical_cdf(values: np.ndarray, n_points: int = 2000) -> dict[str, np.ndar
         return {}
     idx = np.unique(np.linspace(0, len(gs) - 1, min(n_points, len(gs))).astype(int))
     return {"g": gs[idx], "probability": (idx + 1) / len(gs)}
+
+
+def cdf_summary(values: np.ndarray, n_points: int = 2000) -> dict[str, Any]:
+    """What :func:`merged_cdf` needs of one chunk's values: their number, and their order
+    statistics at most ``n_points`` evenly spaced ranks (all of them if there are fewer),
+    as JSON values (a checkpoint writes them).
+
+    Parameters
+    ----------
+    values : array_like
+        One chunk's samples.
+    n_points : int
+        Most order statistics kept.
+    """
+    gs = np.sort(np.asarray(values, dtype=float).ravel())
+    idx = np.unique(np.linspace(0, len(gs) - 1, min(n_points, len(gs))).astype(int))
+    return {"n": len(gs), "ranks": idx.tolist(), "g": gs[idx].tolist()}
+
+
+def merged_cdf(summaries: list[dict[str, Any]], n_points: int = 2000) -> dict[str, np.ndarray]:
+    """The empirical CDF of several chunks (:func:`empirical_cdf`'s form) from their summaries.
+
+    Each order statistic kept stands for the ranks from the one kept before it, so one chunk
+    gives exactly :func:`empirical_cdf` of its values, and several chunks a CDF within one
+    summary step of the pooled one (at most ``1 / n_points`` of each chunk's probability).
+    The chunks are pooled in their order, ties kept in it, so the result does not depend on
+    where they were computed.
+
+    Parameters
+    ----------
+    summaries : list of dict
+        :func:`cdf_summary` of each chunk, in the chunks' order.
+    n_points : int
+        Most points kept.
+    """
+    parts = [s for s in summaries if s["n"]]
+    if not parts:
+        return {}
+    g = np.concatenate([np.asarray(s["g"], dtype=float) for s in parts])
+    weight = np.concatenate([np.diff(np.asarray(s["ranks"]), prepend=-1) for s in parts])
+    order = np.argsort(g, kind="stable")
+    g, cum = g[order], np.cumsum(weight[order])
+    total = sum(int(s["n"]) for s in parts)
+    if len(parts) == 1:
+        return {"g": g, "probability": cum / total}
+    idx = np.unique(np.linspace(0, len(g) - 1, min(n_points, len(g))).astype(int))
+    return {"g": g[idx], "probability": cum[idx] / total}
 
 
 def check_sampling_budget(target_cov: float, max_samples: int, batch_size: int) -> None:
