@@ -52,6 +52,7 @@ nav:
       - Pose your own structure: structures.md
       - Choose a back-end: how-to/choose-backend.md
       - Compare back-ends: how-to/compare.md
+      - Run on several workers: how-to/run-at-scale.md
       - Write and register a back-end: plugins.md
       - Use the pytest fixture: how-to/pytest-fixture.md
       - Read the report: how-to/read-report.md

@@ -238,3 +238,70 @@ def test_a_torn_last_line_is_dropped_and_a_damaged_file_refused(tmp_path):
     (tmp_path / "x.ckpt").write_text("hello\n")
     with pytest.raises(ModelError, match="is not a robustrel checkpoint"):
         Checkpoint(tmp_path / "x.ckpt", {"seed": 1})
+
+
+# ---------------------------------------------------------------------------- sweeps
+SWEEP_FILE = """\
+title = "sweep-test"
+""" + __import__("problem_texts").SDOF_LQR + """
+[limit_states.stability]
+kind = "stability"
+
+[limit_states.rms_control]
+kind = "rms_control"
+threshold = 0.055
+
+[backends.form]
+
+[backends.is]
+
+[backends.mcs]
+max_samples = 6000
+batch_size = 600
+"""
+
+
+def _run_json(tmp_path: Path, name: str, *extra: str) -> list[dict]:
+    from robustrel.cli import main
+
+    path = tmp_path / "sweep.toml"
+    path.write_text(SWEEP_FILE)
+    out = tmp_path / name
+    assert main(["run", str(path), "--json", str(out), *extra]) == 0
+    def strip(v):
+        if isinstance(v, dict):
+            return {k: strip(x) for k, x in v.items() if not k.endswith("_s")}
+        if isinstance(v, list):
+            return [strip(x) for x in v]
+        return v
+    return strip(json.loads(out.read_text()))
+
+
+@pytest.mark.parametrize("extra", [("--workers", "2"), ("--executor", "processes",
+                                                        "--workers", "2")])
+def test_run_on_two_workers_writes_the_serial_json(tmp_path, extra):
+    if "processes" not in extra:
+        pytest.importorskip("distributed")
+    serial = _run_json(tmp_path, "serial.json")
+    parallel = _run_json(tmp_path, "parallel.json", *extra)
+    assert [(r["controller"], r["limit_state"], r["backend"]) for r in parallel] == [
+        (r["controller"], r["limit_state"], r["backend"]) for r in serial]  # the file's order
+    assert parallel == serial
+    assert len(serial) == 6 and all(r["status"] == "converged" or r["backend"] == "mcs"
+                                    for r in serial)
+
+
+def test_run_resumes_from_its_checkpoint_and_refuses_another_seed(tmp_path, capsys):
+    from robustrel.cli import main
+
+    ckpt = tmp_path / "run.ckpt"
+    first = _run_json(tmp_path, "first.json", "--checkpoint", str(ckpt))
+    lines = len(ckpt.read_text().splitlines())
+    again = _run_json(tmp_path, "again.json", "--checkpoint", str(ckpt))
+    assert again == first and len(ckpt.read_text().splitlines()) == lines  # nothing recomputed
+    assert main(["run", str(tmp_path / "sweep.toml"), "--seed", "3", "--checkpoint",
+                 str(ckpt)]) != 0
+    assert "seed: the file's 0, this run's 3" in capsys.readouterr().err
+    assert main(["run", str(tmp_path / "sweep.toml"), "--workers", "2", "--executor",
+                 "processes", "--checkpoint", str(ckpt)]) != 0
+    assert "--checkpoint records the sampling chunks of a serial run" in capsys.readouterr().err

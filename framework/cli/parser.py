@@ -143,6 +143,25 @@ def _backend_arguments(p: argparse.ArgumentParser, *, seed_default: int | None,
                         f"recorded in each result (default: {seed_default_text})")
 
 
+def _execution_arguments(p: argparse.ArgumentParser, *, checkpoint: bool) -> None:
+    """``--workers``, ``--scheduler`` and ``--executor``: where the analyses run; and
+    ``--checkpoint``: where finished sampling chunks are kept."""
+    p.add_argument("--workers", metavar="N", type=_integer(
+        "--workers", 1, "a whole number of workers >= 1", "--workers 2"),
+        help="run the analyses as tasks on N workers: a local Dask cluster on the loopback "
+             "interface (the dask extra), or N local processes with --executor processes")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the analyses as tasks on a running Dask cluster, e.g. "
+                        "tcp://10.0.0.5:8786")
+    p.add_argument("--executor", choices=["serial", "processes", "dask"],
+                   help="where the tasks run (default: dask with --workers or --scheduler, "
+                        "else serial)")
+    if checkpoint:
+        p.add_argument("--checkpoint", metavar="FILE",
+                       help="write every finished sampling chunk to FILE; the same command "
+                            "run again after a kill resumes from it (serial runs)")
+
+
 def _html_arguments(p: argparse.ArgumentParser, *, samples: bool = True) -> None:
     from robustrel.reports.html import DEFAULT_SAMPLES
 
@@ -204,6 +223,7 @@ def _run_command(sub: Any) -> argparse.ArgumentParser:
                                       "(their options from the file where it gives them)")
     _backend_arguments(f, seed_default=None,
                        seed_default_text="the file's seed, 0 where it states none")
+    _execution_arguments(f, checkpoint=True)
     _html_arguments(f)
     return f
 

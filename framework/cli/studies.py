@@ -16,6 +16,7 @@ from typing import Any
 
 from robustrel.cli.backend_choice import COMPARE_OPTIONS, backend_names, create_backends
 from robustrel.cli.ending import Ending, finish
+from robustrel.cli.execution import chosen_checkpoint, chosen_executor
 from robustrel.cli.outputs import (
     JsonRecords,
     OutputPlan,
@@ -28,6 +29,7 @@ from robustrel.cli.outputs import (
 )
 from robustrel.cli.parser import BUILT_IN_EXAMPLES, UsageError, backend_options
 from robustrel.cli.terminal import note
+from robustrel.execution.executors import SerialExecutor
 from robustrel.reliability.progress import terminal_text
 
 __all__ = ["Study", "compare_command", "load_study_file", "run_command"]
@@ -260,17 +262,28 @@ def run_command(args: argparse.Namespace) -> int:
                              {n: b.get_options() for n, b in pf.backends.items()},
                              made=pf.backends)
     warn_unused(args)
+    executor = chosen_executor(args)
+    try:
+        checkpoint = chosen_checkpoint(args, executor, pf.seed, pf.problems)
+    except BaseException:
+        executor.close()
+        raise
     planned = len(pf.problems) * len(chosen)
     log = JsonRecords(args.json, planned)
     rows: list[Any] = []
     t0 = time.perf_counter()
     stopped = False
     try:
-        for row in iter_run(pf.problems, chosen, seed=pf.seed):
+        if not isinstance(executor, SerialExecutor):
+            note(f"running {analyses(planned)} on {executor.describe()} ...")
+        for row in iter_run(pf.problems, chosen, seed=pf.seed, executor=executor,
+                            checkpoint=checkpoint):
             rows.append(row)
             log.update([r.to_dict() for r in rows], len(rows))
     except KeyboardInterrupt:
         stopped = True
+    finally:
+        executor.close()
     ending = Ending([r.to_dict() for r in rows],
                     interrupted=f"interrupted: {progress_text(len(rows), planned)}"
                     if stopped else "",

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from robustrel.errors import AnalysisError, RobustrelError
+from robustrel.execution.checkpoints import Checkpoint
+from robustrel.execution.executors import Executor, SerialExecutor
 from robustrel.reliability.backend import Backend
 from robustrel.reliability.nesting import check_nesting
 from robustrel.reliability.problem import ReliabilityProblem
@@ -79,10 +81,11 @@ class RunRow:
 
 
 def _analyze(problem: ReliabilityProblem, case: tuple[str, str], name: str, backend: Backend,
-             seed: int) -> RunRow:
+             seed: int, checkpoint: Checkpoint | None = None) -> RunRow:
     t0 = time.perf_counter()
     try:
-        result = backend.analyze(problem, seed=seed)
+        result = (backend.analyze(problem, seed=seed) if checkpoint is None
+                  else backend.analyze(problem, seed=seed, checkpoint=checkpoint))
         return RunRow(*case, name, result, wall_s=time.perf_counter() - t0)
     except AnalysisError as exc:
         return RunRow(*case, name, exc.result, error=" ".join(str(exc).split()) or "failed",
@@ -95,8 +98,37 @@ def _analyze(problem: ReliabilityProblem, case: tuple[str, str], name: str, back
                       + " ".join(str(exc).split()), wall_s=time.perf_counter() - t0)
 
 
+def _run_case(shared: tuple[Mapping[tuple[str, str], ReliabilityProblem], Mapping[str, Backend],
+                            int], step: tuple[tuple[str, str], str]) -> dict[str, Any]:
+    """One analysis of a sweep, on a worker: its row as JSON values (a result's read-only
+    mappings do not pickle; its JSON reads back to the same result)."""
+    problems, backends, seed = shared
+    case, name = step
+    row = _analyze(problems[case], case, name, backends[name], seed)
+    return {"result": None if row.result is None else row.result.to_json(),
+            "error": row.error, "wall_s": row.wall_s}
+
+
+def _sweep(problems: Mapping[tuple[str, str], ReliabilityProblem],
+           backends: Mapping[str, Backend], seed: int, executor: Executor,
+           steps: list[tuple[tuple[str, str], str]]) -> Iterator[RunRow]:
+    """The analyses as tasks on ``executor``; rows in the file's order as they can be."""
+    waiting: dict[int, RunRow] = {}
+    following = 0
+    for position, got in executor.map_unordered(_run_case, (problems, backends, seed), steps):
+        case, name = steps[position]
+        result = None if got["result"] is None else ReliabilityResult.from_json(got["result"])
+        waiting[position] = RunRow(*case, name, result, error=got["error"],
+                                   wall_s=got["wall_s"])
+        while following in waiting:
+            yield waiting.pop(following)
+            following += 1
+
+
 def iter_run(problems: Mapping[tuple[str, str], ReliabilityProblem],
-             backends: Mapping[str, Backend], *, seed: int) -> Iterator[RunRow]:
+             backends: Mapping[str, Backend], *, seed: int,
+             executor: Executor | None = None,
+             checkpoint: Checkpoint | None = None) -> Iterator[RunRow]:
     """Analyse every problem with every back-end, limit state by limit state.
 
     Parameters
@@ -108,17 +140,27 @@ def iter_run(problems: Mapping[tuple[str, str], ReliabilityProblem],
         The back-ends.
     seed : int
         The seed of every analysis.
+    executor : Executor, optional
+        Where the analyses run, each a task (serial by default); the rows are those of a
+        serial run, in the same order.
+    checkpoint : Checkpoint, optional
+        Where the analyses' finished sampling chunks are written (serial runs).
 
     Yields
     ------
     RunRow
-        One per (controller, limit state, back-end), as it finishes.
+        One per (controller, limit state, back-end), in the file's order.
     """
     steps = [(case, name) for case in problems for name in backends]
     with progress(len(steps), "robustrel run", unit="analysis") as bar:
+        if executor is not None and not isinstance(executor, SerialExecutor):
+            for row in _sweep(problems, backends, seed, executor, steps):
+                yield row
+                bar.update(1)
+            return
         for case, name in steps:
             bar.describe(f"{case[1]} / {case[0]} / {name}")  # escaped by the bar
-            yield _analyze(problems[case], case, name, backends[name], seed)
+            yield _analyze(problems[case], case, name, backends[name], seed, checkpoint)
             bar.update(1)
 
 
