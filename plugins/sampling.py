@@ -76,6 +76,12 @@ class MonteCarlo(Backend):
     max_time_s : float, optional
         Wall-clock budget in seconds; when it runs out the estimate so far is returned with
         status ``not_converged``.
+    stop_early : bool
+        Stop as soon as the budget cannot reach the target: when even at the upper end of the
+        interval ``p`` would need more than ``max_samples`` points for ``target_cov``.  The
+        answer (``not_converged``) then says what the samples bound, e.g. "0 failures in
+        100000 samples: p <= 3.69e-05 at 95 % confidence", instead of spending the rest of
+        the budget to say nothing more.
     """
 
     name = "mcs"
@@ -88,18 +94,20 @@ class MonteCarlo(Backend):
 
     def __init__(self, *, target_cov: float = 0.05, max_samples: int = 1_000_000,
                  batch_size: int = 100_000, confidence: float = 0.95,
-                 max_time_s: float | None = None) -> None:
+                 max_time_s: float | None = None, stop_early: bool = True) -> None:
         self.target_cov = target_cov
         self.max_samples = max_samples
         self.batch_size = batch_size
         self.confidence = confidence
         self.max_time_s = max_time_s
+        self.stop_early = stop_early
 
     def _analyze(self, problem: ReliabilityProblem, rng: np.random.Generator) -> ReliabilityResult:
         self.validate_options()  # again: an option may have been changed since construction
         clock = TimeBudget(self.max_time_s, self.batch_size)
         least = min(int(self.batch_size), int(self.max_samples))  # trusted c.o.v. (see below)
-        tally = _FailureCount(self.target_cov, least, self.confidence)
+        tally = _FailureCount(self.target_cov, least, self.confidence,
+                              int(self.max_samples) if self.stop_early else None)
         with progress(self.max_samples, "mcs", unit="sample") as bar:
             run = run_chunks(_crude_chunk, problem, None,
                              sizes=chunk_sizes(self.max_samples, self.batch_size),
@@ -110,7 +118,16 @@ class MonteCarlo(Backend):
         ci = clopper_pearson(k, n, self.confidence)
         messages = []
         status = "converged"
-        if cov > self.target_cov or n < least:
+        if tally.hopeless:
+            status = "not_converged"
+            bound = (f"p <= {ci[1]:.3g}" if k == 0 else f"{ci[0]:.3g} <= p <= {ci[1]:.3g}")
+            messages.append(
+                f"stopped early: {k} failures in {n} samples: {bound} at "
+                f"{self.confidence:.0%} confidence; a coefficient of variation of "
+                f"{self.target_cov:g} would need at least {tally.needed:.2g} samples even at "
+                f"p = {ci[1]:.3g}, beyond max_samples={self.max_samples} (a rare-event method, "
+                "such as is or sorm, answers this)")
+        elif cov > self.target_cov or n < least:
             status = "not_converged"
             head = clock.message(n) if clock.ran_out else "out of budget"
             messages.append(
@@ -135,10 +152,14 @@ def _crude_chunk(problem: ReliabilityProblem, extra: None, chunk: Chunk) -> dict
 class _FailureCount(Tally):
     """Failures in the chunks so far; done at the target c.o.v. on at least ``least`` points."""
 
-    def __init__(self, target_cov: float, least: int, confidence: float) -> None:
+    def __init__(self, target_cov: float, least: int, confidence: float,
+                 budget: int | None) -> None:
         self.target_cov, self.least, self.confidence = target_cov, least, confidence
+        self.budget = budget  # (None: never stop early)
         self.n = self.k = 0
         self.cov = math.inf
+        self.needed = 0.0  # samples the target needs at the interval's upper end
+        self.hopeless = False
         self.cdfs: list[dict[str, Any]] = []
 
     def add(self, value: dict[str, Any]) -> None:
@@ -147,9 +168,14 @@ class _FailureCount(Tally):
         self.cdfs.append(value["cdf"])
         p = self.k / self.n
         self.cov = math.sqrt((1 - p) / (self.n * p)) if self.k else math.inf
+        if (self.budget is not None and self.cov > self.target_cov
+                and self.least <= self.n < self.budget):  # (on one whole batch at least)
+            hi = clopper_pearson(self.k, self.n, self.confidence)[1]
+            self.needed = (1 - hi) / (hi * self.target_cov ** 2) if 0 < hi < 1 else 0.0
+            self.hopeless = self.needed > self.budget
 
     def done(self) -> bool:
-        return self.cov <= self.target_cov and self.n >= self.least
+        return (self.cov <= self.target_cov and self.n >= self.least) or self.hopeless
 
     def summary(self) -> str:
         lo, hi = clopper_pearson(self.k, self.n, self.confidence)
@@ -305,13 +331,12 @@ class _WeightSums(Tally):
 
     def __init__(self, target_cov: float, least: int) -> None:
         self.target_cov, self.least = target_cov, least
-        self.n = self.chunks = 0
+        self.n = 0
         self.log_s1 = self.log_s2 = -math.inf
         self.log_p, self.cov = -math.inf, math.inf
 
     def add(self, value: dict[str, float]) -> None:
         self.n += int(value["n"])
-        self.chunks += 1
         self.log_s1 = float(np.logaddexp(self.log_s1, value["log_s1"]))
         self.log_s2 = float(np.logaddexp(self.log_s2, value["log_s2"]))
         self.log_p, self.cov = log_importance_estimate(self.log_s1, self.log_s2, self.n)

@@ -29,3 +29,14 @@ kind = "static_gain"
 gain = [-1.0969, -0.07169]
 sensors = ["x", "v"]
 """
+
+
+#: The two limit states of the SDOF runs: stability, and RMS control force above 0.055.
+SDOF_STABILITY_AND_RMS_CONTROL = """
+[limit_states.stability]
+kind = "stability"
+
+[limit_states.rms_control]
+kind = "rms_control"
+threshold = 0.055
+"""

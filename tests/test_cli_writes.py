@@ -49,6 +49,7 @@ sample_check = 0
 max_samples = 4000
 batch_size = 1000
 target_cov = 0.001
+stop_early = false
 """
 
 

@@ -41,6 +41,7 @@ sample_check = 0
 max_samples = 3000
 batch_size = 500
 target_cov = 0.001
+stop_early = false
 """
 
 COMPARE = ["compare", "spencer1994-sdof", "--controller", "lqr", "--limit-state", "stability",

@@ -54,9 +54,10 @@ def test_compare_keeps_every_row_and_flags_honestly(tmp_path):
     assert by["is"].agreement == "unchecked" and not by["is"].agrees
     lo, hi = by["is"].ci_low, by["is"].ci_high
     assert lo <= by["sorm"].probability <= hi
-    # p ~ 6e-5 is far below what 20,000 crude samples resolve: out of budget, not agreeing
+    # p ~ 6e-5 is far below what 20,000 crude samples resolve: it stops early and says what
+    # it bounds, not agreeing
     assert by["mcs"].status == "not_converged" and not by["mcs"].agrees
-    assert "out of budget" in by["mcs"].message
+    assert "stopped early" in by["mcs"].message and "p <= " in by["mcs"].message
     # ... but its interval overlaps the consensus: underpowered, not a disagreement
     assert by["mcs"].ci_low <= hi and lo <= by["mcs"].ci_high
     assert by["mcs"].agreement == "consistent but underpowered"

@@ -71,7 +71,9 @@ def test_amd_building_sorm_inside_importance_sampling(limit_state):
     t0 = time.perf_counter()
     sorm = rr.analyze(problem, "sorm")
     t1 = time.perf_counter()
-    sampled = rr.analyze(problem, "is", seed=0, target_cov=0.05)  # +-10 % at 95 %
+    # +-6 % at 95 %: at target_cov 0.05 the interval of `is` under-covers here (stroke: 2 of
+    # seeds 0-5 miss SORM, and their spread is 7.9 %, not 5 %), too loose a reference for SORM
+    sampled = rr.analyze(problem, "is", seed=0, target_cov=0.03)
     t2 = time.perf_counter()
     lo, hi = sampled.ci
     print(f"\n{limit_state}: SORM p = {sorm.failure_probability:.4g} (beta {sorm.beta:.4f}, "

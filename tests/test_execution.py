@@ -24,10 +24,11 @@ from robustrel.execution.executors import Executor, ProcessExecutor, SerialExecu
 HERE = Path(__file__).parent
 sys.path.insert(0, str(HERE))
 from chunked_problems import linear_problem  # noqa: E402
+from problem_texts import SDOF_LQR, SDOF_STABILITY_AND_RMS_CONTROL  # noqa: E402
 
 #: A budget of 20 chunks of 1,000 points (p = 6.2e-3 needs more: every chunk is used) and a
 #: looser target for IS, which stops early.
-MCS = {"max_samples": 20_000, "batch_size": 1_000}
+MCS = {"max_samples": 20_000, "batch_size": 1_000, "stop_early": False}
 IS = {"max_samples": 4_000, "batch_size": 250, "target_cov": 0.05}
 
 
@@ -146,7 +147,8 @@ sys.path.insert(0, {tests!r})
 import robustrel
 from chunked_problems import linear_problem
 r = robustrel.analyze(linear_problem(pause_s=0.05, log={log!r}), "mcs", seed=3,
-                      checkpoint={checkpoint!r}, max_samples=20_000, batch_size=500)
+                      checkpoint={checkpoint!r}, max_samples=20_000, batch_size=500,
+                      stop_early=False)
 open({out!r}, "w").write(r.to_json())
 """
 
@@ -191,7 +193,7 @@ def test_a_killed_run_resumes_from_its_checkpoint_and_computes_no_chunk_twice(tm
     assert len(first_points.intersection(second_points)) == unfinished
 
     whole = robustrel.analyze(linear_problem(), "mcs", seed=3, max_samples=20_000,
-                              batch_size=500)
+                              batch_size=500, stop_early=False)
     expected = _without_timings(whole)
     got = _without_timings(robustrel.ReliabilityResult.from_json(out.read_text()))
     assert got == expected  # the uninterrupted run's answer, its bookkeeping and CDF included
@@ -243,14 +245,7 @@ def test_a_torn_last_line_is_dropped_and_a_damaged_file_refused(tmp_path):
 # ---------------------------------------------------------------------------- sweeps
 SWEEP_FILE = """\
 title = "sweep-test"
-""" + __import__("problem_texts").SDOF_LQR + """
-[limit_states.stability]
-kind = "stability"
-
-[limit_states.rms_control]
-kind = "rms_control"
-threshold = 0.055
-
+""" + SDOF_LQR + SDOF_STABILITY_AND_RMS_CONTROL + """
 [backends.form]
 
 [backends.is]

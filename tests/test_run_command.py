@@ -15,7 +15,7 @@ import threading
 from pathlib import Path
 
 import pytest
-from problem_texts import SDOF_LQR
+from problem_texts import SDOF_LQR, SDOF_STABILITY_AND_RMS_CONTROL
 
 import robustrel as rr
 from robustrel.cli import main
@@ -29,14 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent
 #: Monte Carlo (ten batches, so that its own bar moves).
 RUN_FILE = """\
 title = "run-test"
-""" + SDOF_LQR + """
-[limit_states.stability]
-kind = "stability"
-
-[limit_states.rms_control]
-kind = "rms_control"
-threshold = 0.055
-
+""" + SDOF_LQR + SDOF_STABILITY_AND_RMS_CONTROL + """
 [backends.form]
 sample_check = 0
 
@@ -44,6 +37,7 @@ sample_check = 0
 max_samples = 6000
 batch_size = 600
 target_cov = 0.001
+stop_early = false
 """
 
 

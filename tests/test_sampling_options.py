@@ -234,3 +234,34 @@ def test_openturns_intervals_are_intervals_of_probabilities(name):
     _needs(name)
     r = robustrel.analyze(linear(2.0), name, seed=0)
     assert 0.0 <= r.ci[0] <= r.failure_probability <= r.ci[1] <= 1.0
+
+
+def _linear_beta(beta: float) -> robustrel.ReliabilityProblem:
+    space = robustrel.ParameterSpace({"x": robustrel.normal(0.0, 1.0),
+                                      "y": robustrel.normal(0.0, 1.0)})
+    return robustrel.ReliabilityProblem(
+        space, robustrel.FunctionLimitState(lambda x, y: beta - x + 0.0 * y, ["x", "y"]))
+
+
+def test_crude_monte_carlo_stops_early_when_its_budget_cannot_answer_and_says_what_it_bounds():
+    exact = float(stats.norm.sf(5.0))  # 2.9e-7: a c.o.v. of 0.05 needs 1.4e9 samples
+    r = robustrel.analyze(_linear_beta(5.0), "mcs", seed=0, max_samples=10**6,
+                          batch_size=50_000)
+    assert r.status == "not_converged" and r.diagnostics["n_samples"] == 50_000
+    assert r.ci[0] <= exact <= r.ci[1]
+    (msg,) = [m for m in r.messages if m.startswith("stopped early")]
+    assert f"0 failures in 50000 samples: p <= {r.ci[1]:.3g} at 95% confidence" in msg
+    assert "beyond max_samples=1000000" in msg
+    whole = robustrel.analyze(_linear_beta(5.0), "mcs", seed=0, max_samples=200_000,
+                              batch_size=50_000, stop_early=False)
+    assert whole.diagnostics["n_samples"] == 200_000  # the whole budget, as asked
+
+
+def test_crude_monte_carlo_goes_on_while_its_budget_can_reach_the_target():
+    exact = float(stats.norm.sf(2.5))  # 6.2e-3: 64,000 samples for a c.o.v. of 0.05
+    r = robustrel.analyze(_linear_beta(2.5), "mcs", seed=0, max_samples=10**6,
+                          batch_size=10_000)
+    assert r.status == "converged" and not any("stopped early" in m for m in r.messages)
+    n = r.diagnostics["n_samples"]
+    assert 50_000 <= n <= 90_000
+    assert abs(r.failure_probability - exact) <= 4 * math.sqrt(exact * (1 - exact) / n)

@@ -9,14 +9,16 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-import control
 import numpy as np
 
 from robustrel.arrays.real_numbers import real_array
 from robustrel.errors import ModelError
 from robustrel.uncertainty.names import check_name
+
+if TYPE_CHECKING:  # python-control is imported where it is used: it loads matplotlib
+    import control
 
 __all__ = ["Controller", "ControllerRealization", "LTIController", "StaticGain"]
 
@@ -67,6 +69,8 @@ class Controller(ABC):
 
     def system(self) -> control.StateSpace:
         """The controller, sign included, as a python-control ``StateSpace``."""
+        import control
+
         r = self.realization()
         return control.ss(r.A, r.B, r.C, r.D)
 
@@ -116,6 +120,8 @@ def _realize_tf(tf: control.TransferFunction) -> control.StateSpace:
     python-control needs Slycot for a minimal MIMO realisation; without it each input column is
     realised on its own and the columns are stacked (exact, but not minimal).
     """
+    import control
+
     try:
         return control.ss(tf)
     except control.ControlMIMONotImplemented:
@@ -148,6 +154,8 @@ class LTIController(Controller):
     """
 
     def __init__(self, system: Any, sensors: Sequence[str], *, feedback: str = "negative") -> None:
+        import control
+
         self.sensors = _check_sensors(sensors)
         if isinstance(system, control.TransferFunction):
             ss = _realize_tf(system)
@@ -177,6 +185,8 @@ class LTIController(Controller):
         sensors: Sequence[str], *, feedback: str = "negative",
     ) -> LTIController:
         """Single-output controller ``u = -sum_i n_i(s)/d(s) y_i`` from polynomial coefficients."""
+        import control
+
         what = "a sequence of real coefficients, highest power first, e.g. [1.0, 2.0, 3.0]"
         nums = [[real_array("numerator", n, what).ravel().tolist() for n in numerators]]
         den = real_array("denominator", denominator, what).ravel().tolist()

@@ -13,13 +13,15 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Mapping, Sequence
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
-import control
 import numpy as np
 
 from robustrel.errors import ModelError
 from robustrel.uncertainty.names import check_distinct, name_problem
+
+if TYPE_CHECKING:  # python-control is imported where it is used: it loads matplotlib
+    import control
 
 __all__ = ["MAX_PADE_ORDER", "Delay", "DelayBatch"]
 
@@ -64,6 +66,8 @@ class Delay:
     """
 
     def __init__(self, parameter: str | Sequence[str] = "tau", *, order: int = 3) -> None:
+        import control
+
         names = (parameter,) if isinstance(parameter, str) or not isinstance(
             parameter, Sequence) else tuple(parameter)
         if not names:
@@ -174,6 +178,8 @@ class Delay:
         channels : int
             Actuator channels.
         """
+        import control
+
         many = isinstance(tau, Sequence) and not isinstance(tau, str)
         taus = list(tau) if many else [tau] * channels
         if len(taus) != channels:

@@ -247,18 +247,23 @@ def run_chunks(task: Callable[[Any, Any, Chunk], Any], problem: Any, extra: Any,
                     if recorder is not None:
                         recorder[0].write(section, chunk_index, sizes[chunk_index], done)
                 value = finished.pop(i)[0]
-            tally.add(value)
             used += 1
             points += m
-            if bar is not None:
-                bar.update(m)
-                bar.describe(f"{label}: {used}/{len(sizes)} chunks, {tally.summary()}")
-            if tally.done():
+            if _fold(tally, value, m, bar, f"{label}: {used}/{len(sizes)} chunks"):
                 break
     finally:
         results.close()
     return ChunkRun(used=used, points=points, computed=computed, restored=len(stored),
                     discarded=len(finished))
+
+
+def _fold(tally: Tally, value: Any, points: int, bar: Any, done_text: str) -> bool:
+    """Fold one chunk's value into ``tally``, advance the bar; whether the tally is done."""
+    tally.add(value)
+    if bar is not None:
+        bar.update(points)
+        bar.describe(f"{done_text}, {tally.summary()}")
+    return tally.done()
 
 
 def _run_timed(shared: tuple[Any, Any, Callable[..., Any]], budget: int,
@@ -269,12 +274,8 @@ def _run_timed(shared: tuple[Any, Any, Callable[..., Any]], budget: int,
         m = clock.next_batch(budget - points)
         with clock.batch(m):
             value = _run_chunk(shared, Chunk(used, m, chunk_seed(root, used)))[0]
-        tally.add(value)
         used += 1
         points += m
-        if bar is not None:
-            bar.update(m)
-            bar.describe(f"{used} chunks, {tally.summary()}")
-        if tally.done() or clock.out():
+        if _fold(tally, value, m, bar, f"{used} chunks") or clock.out():
             break
     return ChunkRun(used=used, points=points, computed=used, restored=0, discarded=0)

@@ -13,10 +13,8 @@ import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
-import control
 import numpy as np
 
-from robustrel.control import design
 from robustrel.control.closed_loop import ClosedLoop
 from robustrel.control.controllers import Controller, LTIController, StaticGain
 from robustrel.control.delay import Delay
@@ -156,9 +154,13 @@ def _make(rec: ControllerRecord, structure: Structure, space: ParameterSpace | N
         return LTIController.from_polynomials(v["numerators"][0], v["denominator"], sensors,
                                               feedback=feedback)
     if rec.kind == "transfer_function":
+        import control  # imported where it is used (it loads matplotlib and scipy.signal)
+
         dens = [[v["denominator"] for _ in row] for row in v["numerators"]]
         return LTIController(control.tf(v["numerators"], dens), sensors, feedback=feedback)
     if rec.kind == "state_space":
+        import control
+
         return LTIController(control.ss(*(np.array(v[k], dtype=float) for k in "ABCD")),
                              sensors, feedback=feedback)
     if space is None:
@@ -166,6 +168,8 @@ def _make(rec: ControllerRecord, structure: Structure, space: ParameterSpace | N
     nominal = _nominal(space, v["nominal"])
     weights = {"state_weight": v.get("state_weight"), "control_weight": v.get("control_weight"),
                "gamma": v["gamma"]}
+    from robustrel.control import design  # (it imports python-control)
+
     if rec.kind == "lqr":
         return design.lqr(structure, nominal, **weights)
     return design.lqg(structure, nominal, sensors, delay=delay if v["delay"] else None,
