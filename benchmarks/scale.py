@@ -6,8 +6,8 @@ Keys of ``--json FILE``:
   (``robustrel.examples.amd_building``, stability, a fixed budget of chunks) on a local Dask
   cluster of 2 workers against one of 1 worker; with the serial in-process wall beside it.
 - ``compare_wall_s``: ``robustrel compare spencer1994-sdof --controller kalman --limit-state
-  stability`` with every back-end, ``{"serial": s, "parallel": s or None}`` (``None``: the
-  comparison has no parallel mode yet).
+  stability`` with every back-end, ``{"serial": s, "parallel": s}`` (parallel: ``--workers 2``,
+  a local Dask cluster, its start included).
 - ``form_100_story_wall_s``: FORM on the stability of the 100-story building of
   ``benchmarks/throughput.py`` with default options.
 - ``reproduce_wall_s``: ``robustrel reproduce spencer1994-sdof`` and ``spencer1994-3dof``,
@@ -68,10 +68,13 @@ def compare_wall() -> dict[str, Any]:
     """The SDOF Kalman stability comparison with every back-end, in a subprocess."""
     cmd = [sys.executable, "-m", "robustrel", "compare", "spencer1994-sdof", "--controller",
            "kalman", "--limit-state", "stability"]
-    wall, proc = _wall(lambda: subprocess.run(cmd, capture_output=True, text=True))
-    if proc.returncode not in (0, 1):
-        raise RuntimeError(proc.stderr[-2000:])
-    return {"compare_wall_s": {"serial": wall, "parallel": None}}
+    walls = {}
+    for mode, extra in (("serial", []), ("parallel", ["--workers", "2"])):
+        walls[mode], proc = _wall(lambda c=cmd + extra: subprocess.run(c, capture_output=True,
+                                                                        text=True))
+        if proc.returncode not in (0, 1):
+            raise RuntimeError(proc.stderr[-2000:])
+    return {"compare_wall_s": walls}
 
 
 def form_100_story() -> dict[str, Any]:
@@ -108,7 +111,8 @@ MEASURES = {"dask_speedup": dask_speedup, "compare_wall_s": compare_wall,
             "form_100_story_wall_s": form_100_story, "reproduce_wall_s": reproduce_wall,
             "import_s": import_time}
 #: The issue's targets: (key, bound, "above" or "below").
-TARGETS = {"dask_speedup": (1.7, "above"), "form_100_story_wall_s": (30.0, "below"),
+TARGETS = {"dask_speedup": (1.7, "above"), "compare_wall_s": (15.0, "below"),
+           "form_100_story_wall_s": (30.0, "below"),
            "reproduce_wall_s": (10.0, "below"), "import_s": (0.8, "below")}
 
 
@@ -123,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
             continue
         out.update(measure())
         value = out[key]
-        shown = value if not isinstance(value, dict) else value["serial"]
+        shown = value if not isinstance(value, dict) else value["parallel"]
         bound = TARGETS.get(key)
         verdict = ""
         if bound:

@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from robustrel.errors import AnalysisError, RobustrelError
+from robustrel.execution.executors import Executor
 from robustrel.limit_states.stability import Stability
 from robustrel.reliability.backend import Backend
 from robustrel.reliability.estimators import beta_from_probability, clopper_pearson
@@ -34,9 +35,9 @@ from robustrel.reliability.registry import get_registry
 from robustrel.reliability.results import ReliabilityResult
 
 __all__ = ["AGREEMENT_CLASSES", "BETA_TOLERANCE", "ComparisonInterrupted", "ComparisonRow",
-           "Consensus", "Evidence", "agreement", "agreement_class", "compare", "consensus",
-           "consensus_notes", "evidence_of", "judge", "method_family", "nesting_checks",
-           "rows_consensus", "to_dataframe"]
+           "Consensus", "Evidence", "agreement", "agreement_class", "compare", "compare_cases",
+           "consensus", "consensus_notes", "evidence_of", "judge", "method_family",
+           "nesting_checks", "rows_consensus", "to_dataframe"]
 
 #: Relative tolerance on beta of an answer without an interval (FORM, SORM, a surrogate)
 #: against the consensus interval: 3 % in beta is a factor of about 1.3 in p at beta = 3, what
@@ -520,6 +521,70 @@ def compare(problem: ReliabilityProblem, backends: Iterable[Backend | str] | Non
             else:
                 failures[name] = (*_failure(exc, name), time.perf_counter() - t0)
     return _rows(order, results, failures, case, reference)
+
+
+def _compare_task(shared: tuple[Mapping[Any, ReliabilityProblem], Sequence[Backend],
+                                int | None, float | None], item: tuple[Any, int]
+                  ) -> dict[str, Any]:
+    """One (case, back-end) of a sweep, on a worker: its answer as JSON, or why it has none."""
+    problems, backends, seed, timeout_s = shared
+    key, index = item
+    backend = backends[index]
+    t0 = time.perf_counter()
+    try:
+        return {"result": _run_one(backend, problems[key], seed, timeout_s).to_json()}
+    except Exception as exc:  # the task's own row says what went wrong; the others are kept
+        partial = getattr(exc, "result", None)
+        if isinstance(exc, RobustrelError) and isinstance(partial, ReliabilityResult):
+            return {"result": partial.to_json()}
+        return {"failure": [*_failure(exc, backend.name), time.perf_counter() - t0]}
+
+
+def compare_cases(problems: Mapping[Any, ReliabilityProblem], backends: Sequence[Backend], *,
+                  executor: Executor, cases: Mapping[Any, Mapping[str, str]] | None = None,
+                  seed: int | None = 0, timeout_s: float | None = None
+                  ) -> Iterator[tuple[Any, list[ComparisonRow]]]:
+    """Every problem with every back-end, each (problem, back-end) a task on ``executor``.
+
+    Parameters
+    ----------
+    problems : mapping key -> ReliabilityProblem
+        The cases.
+    backends : sequence of Backend
+        The back-ends, in the order of each case's rows.
+    executor : Executor
+        Where the tasks run (:func:`robustrel.execution.executors.make_executor`).
+    cases : mapping key -> mapping, optional
+        The labels of each case's rows (as ``compare``'s ``case``).
+    seed : int, optional
+        Seed handed to every back-end.
+    timeout_s : float, optional
+        Deadline of each back-end, in its own forked process on the worker.
+
+    Yields
+    ------
+    (key, rows)
+        Each case's rows, as :func:`compare` makes them, in the order of ``problems``, as
+        soon as every back-end of it (and of the cases before it) has answered.
+    """
+    keys = list(problems)
+    steps = [(key, i) for key in keys for i in range(len(backends))]
+    answers: dict[Any, dict[int, dict[str, Any]]] = {key: {} for key in keys}
+    following = 0
+    for position, got in executor.map_unordered(
+            _compare_task, (problems, list(backends), seed, timeout_s), steps):
+        key, index = steps[position]
+        answers[key][index] = got
+        while following < len(keys) and len(answers[keys[following]]) == len(backends):
+            done = answers.pop(keys[following])
+            order = [b.name for b in backends]
+            results = {order[i]: ReliabilityResult.from_json(a["result"])
+                       for i, a in done.items() if "result" in a}
+            failures = {order[i]: tuple(a["failure"]) for i, a in done.items()
+                        if "failure" in a}
+            yield keys[following], _rows(order, results, failures,
+                                         (cases or {}).get(keys[following]), "")
+            following += 1
 
 
 def judge(order: Sequence[str], results: Mapping[str, ReliabilityResult],

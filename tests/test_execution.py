@@ -300,3 +300,37 @@ def test_run_resumes_from_its_checkpoint_and_refuses_another_seed(tmp_path, caps
     assert main(["run", str(tmp_path / "sweep.toml"), "--workers", "2", "--executor",
                  "processes", "--checkpoint", str(ckpt)]) != 0
     assert "--checkpoint records the sampling chunks of a serial run" in capsys.readouterr().err
+
+
+class _Hangs(robustrel.plugin.Backend):
+    """Never answers (until its deadline kills it)."""
+
+    name = "hangs_test"
+    method = "MCS"
+    capabilities = robustrel.plugin.Capabilities()
+
+    def _analyze(self, problem, rng):
+        time.sleep(3600)
+
+
+def test_compare_as_tasks_gives_the_serial_rows_and_a_hung_task_costs_only_its_row():
+    from robustrel.compare import compare, compare_cases
+    from robustrel.plugin import get_registry
+
+    problems = {("a", "linear"): linear_problem(), ("b", "linear"): linear_problem()}
+    names = ("form", "mcs")
+    made = [get_registry().create(n) for n in names]
+    serial = {key: compare(p, [get_registry().create(n) for n in names], seed=0,
+                           case={"case": key[0]}) for key, p in problems.items()}
+    tasks = list(compare_cases(problems, [*made, _Hangs()], executor=ProcessExecutor(2),
+                               cases={k: {"case": k[0]} for k in problems}, seed=0,
+                               timeout_s=5.0))
+    assert [key for key, _ in tasks] == list(problems)  # the cases in their order
+
+    def plain(row):
+        return {k: v for k, v in row.to_dict().items() if k != "wall_s"}
+
+    for key, rows in tasks:
+        assert [r.backend for r in rows] == [*names, "hangs_test"]
+        assert [plain(r) for r in rows[:2]] == [plain(r) for r in serial[key]]
+        assert rows[2].status == "error" and "hangs_test" in rows[2].message

@@ -206,6 +206,7 @@ def _compare_command(sub: Any) -> argparse.ArgumentParser:
     c.add_argument("--timeout", type=_timeout, default=DEFAULT_TIMEOUT_S, metavar="SECONDS",
                    help="deadline of each back-end, run in its own worker process "
                         f"(default: {DEFAULT_TIMEOUT_S:g})")
+    _execution_arguments(c, checkpoint=False)
     c.add_argument("--json", metavar="FILE", help="write one JSON record per (case, back-end)")
     c.add_argument("--markdown", metavar="FILE", help="write a Markdown report with PNG figures "
                                                       "beside it (its folder created if missing)")

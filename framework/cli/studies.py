@@ -149,6 +149,28 @@ def _compare_rows(study: Study, backends: Sequence[Any], timeout: float,
     return rows, False
 
 
+def _compare_tasks(study: Study, backends: Sequence[Any], timeout: float, log: JsonRecords,
+                   executor: Any) -> tuple[list[Any], bool]:
+    """Every (case, back-end) as a task on ``executor``, each back-end with its deadline in a
+    process of its own on the worker; the rows in the serial order, the JSON written after
+    each case; the rows and whether an interrupt stopped it."""
+    from robustrel.compare import compare_cases
+
+    note(f"comparing {len(backends)} back-ends on {terminal_text(study.name)}: "
+         f"{len(study.problems)} cases as tasks on {executor.describe()} (at most "
+         f"{timeout:g} s each) ...")
+    labels = {key: {"controller": key[0], "limit_state": key[1]} for key in study.problems}
+    rows: list[Any] = []
+    try:
+        for _, case_rows in compare_cases(study.problems, backends, executor=executor,
+                                          cases=labels, seed=study.seed, timeout_s=timeout):
+            rows += case_rows
+            log.update(_records(rows, study.problems, log), len(rows))
+    except KeyboardInterrupt:
+        return rows, True
+    return rows, False
+
+
 def _records(rows: Sequence[Any], problems: Mapping[tuple[str, str], Any],
              log: JsonRecords) -> list[Any]:
     """The JSON records of comparison rows, exactly as the comparison report writes them
@@ -214,7 +236,14 @@ def compare_command(args: argparse.Namespace) -> int:
     warn_unused(args)
     planned = len(study.problems) * len(backends)
     log = JsonRecords(args.json, planned)
-    rows, stopped = _compare_rows(study, backends, args.timeout, log)
+    executor = chosen_executor(args)
+    try:
+        if isinstance(executor, SerialExecutor):
+            rows, stopped = _compare_rows(study, backends, args.timeout, log)
+        else:
+            rows, stopped = _compare_tasks(study, backends, args.timeout, log, executor)
+    finally:
+        executor.close()
     done = sum(not r.message.startswith("KeyboardInterrupt") for r in rows)
     ending = Ending(_records(rows, study.problems, log),
                     interrupted=f"interrupted: {progress_text(done, planned)}" if stopped else "",

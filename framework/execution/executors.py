@@ -223,16 +223,24 @@ class DaskExecutor(Executor):
             n = workers or os.cpu_count() or 1
             if isinstance(n, bool) or not isinstance(n, int) or n < 1:
                 raise ModelError(f"workers must be a whole number >= 1, got {workers!r}")
-            # one thread per worker, and one for its kernels: the workers share the CPUs
-            cluster = distributed.LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                dashboard_address=None, silence_logs=40,
-                env={"ROBUSTREL_THREADS": "1", "OMP_NUM_THREADS": "1",
-                     "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                     "ROBUSTREL_PROGRESS": "0"})
+            # one thread per worker, and one for its kernels: the workers share the CPUs;
+            # not daemonic, so a task can fork the worker that enforces a back-end's deadline
+            import dask
+
+            with dask.config.set({"distributed.worker.daemon": False}):
+                cluster = self._local_cluster(distributed, n)
             client = distributed.Client(cluster)
             self._owned += [client, cluster]
         self.client = client
+
+    @staticmethod
+    def _local_cluster(distributed: Any, n: int) -> Any:
+        """A LocalCluster of ``n`` single-threaded worker processes on the loopback."""
+        return distributed.LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address=None, silence_logs=40,
+            env={"ROBUSTREL_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                 "MKL_NUM_THREADS": "1", "ROBUSTREL_PROGRESS": "0"})
 
     @property
     def workers(self) -> int:  # type: ignore[override]
