@@ -297,9 +297,15 @@ def test_run_resumes_from_its_checkpoint_and_refuses_another_seed(tmp_path, caps
     assert main(["run", str(tmp_path / "sweep.toml"), "--seed", "3", "--checkpoint",
                  str(ckpt)]) != 0
     assert "seed: the file's 0, this run's 3" in capsys.readouterr().err
-    assert main(["run", str(tmp_path / "sweep.toml"), "--workers", "2", "--executor",
-                 "processes", "--checkpoint", str(ckpt)]) != 0
-    assert "--checkpoint records the sampling chunks of a serial run" in capsys.readouterr().err
+    analyses = [json.loads(line) for line in ckpt.read_text().splitlines()[1:]]
+    assert sum(a["section"].startswith("analysis/") for a in analyses) == 6
+    parallel = _run_json(tmp_path, "parallel.json", "--workers", "2", "--executor", "processes",
+                         "--checkpoint", str(ckpt))
+    assert parallel == first and len(ckpt.read_text().splitlines()) == lines  # all restored
+    fresh = tmp_path / "fresh.ckpt"
+    assert _run_json(tmp_path, "p2.json", "--workers", "2", "--executor", "processes",
+                     "--checkpoint", str(fresh)) == first  # a parallel run records its analyses
+    assert _run_json(tmp_path, "p3.json", "--checkpoint", str(fresh)) == first
 
 
 class _Hangs(robustrel.plugin.Backend):

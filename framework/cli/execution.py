@@ -10,7 +10,7 @@ from typing import Any
 from robustrel.cli.parser import UsageError
 from robustrel.errors import ModelError
 from robustrel.execution.checkpoints import Checkpoint, fingerprint
-from robustrel.execution.executors import Executor, SerialExecutor, make_executor
+from robustrel.execution.executors import Executor, make_executor
 
 __all__ = ["chosen_checkpoint", "chosen_executor"]
 
@@ -39,7 +39,7 @@ def chosen_executor(args: argparse.Namespace) -> Executor:
         raise UsageError(f"--executor/--workers/--scheduler: {exc}") from exc
 
 
-def chosen_checkpoint(args: argparse.Namespace, executor: Executor, seed: int,
+def chosen_checkpoint(args: argparse.Namespace, seed: int,
                       problems: Mapping[tuple[str, str], Any]) -> Checkpoint | None:
     """The checkpoint of ``--checkpoint`` for these problems and seed, or ``None``.
 
@@ -47,8 +47,6 @@ def chosen_checkpoint(args: argparse.Namespace, executor: Executor, seed: int,
     ----------
     args : argparse.Namespace
         The parsed arguments.
-    executor : Executor
-        Where the analyses run (a checkpoint records a serial run's chunks).
     seed : int
         The run's seed.
     problems : mapping (controller, limit state) -> ReliabilityProblem
@@ -56,16 +54,11 @@ def chosen_checkpoint(args: argparse.Namespace, executor: Executor, seed: int,
 
     Raises
     ------
-    UsageError
-        With a parallel executor.
     ModelError
         For a checkpoint of another run.
     """
     path = getattr(args, "checkpoint", None)
     if path is None:
         return None
-    if not isinstance(executor, SerialExecutor):
-        raise UsageError("--checkpoint records the sampling chunks of a serial run; leave out "
-                         "--workers/--scheduler, or leave out --checkpoint")
     return Checkpoint(path, {"seed": seed, "problems": {
         f"{c} / {ls}": fingerprint(p) for (c, ls), p in problems.items()}})

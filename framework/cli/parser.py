@@ -158,8 +158,9 @@ def _execution_arguments(p: argparse.ArgumentParser, *, checkpoint: bool) -> Non
                         "else serial)")
     if checkpoint:
         p.add_argument("--checkpoint", metavar="FILE",
-                       help="write every finished sampling chunk to FILE; the same command "
-                            "run again after a kill resumes from it (serial runs)")
+                       help="write every finished analysis (and, in a serial run, every "
+                            "finished sampling chunk) to FILE; the same command run again "
+                            "after a kill resumes from it")
 
 
 def _html_arguments(p: argparse.ArgumentParser, *, samples: bool = True) -> None:

@@ -293,7 +293,7 @@ def run_command(args: argparse.Namespace) -> int:
     warn_unused(args)
     executor = chosen_executor(args)
     try:
-        checkpoint = chosen_checkpoint(args, executor, pf.seed, pf.problems)
+        checkpoint = chosen_checkpoint(args, pf.seed, pf.problems)
     except BaseException:
         executor.close()
         raise

@@ -26,7 +26,7 @@ import numpy as np
 
 from robustrel.errors import ModelError
 
-__all__ = ["Checkpoint", "fingerprint", "package_version"]
+__all__ = ["Checkpoint", "fingerprint", "options_digest", "package_version"]
 
 #: The format of the first line.
 FORMAT = "robustrel checkpoint 1"
@@ -57,6 +57,18 @@ def fingerprint(problem: Any) -> str:
                        "values": [float(v).hex() for v in values]},
                       sort_keys=True, default=repr)
     return hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:16]
+
+
+def options_digest(options: dict[str, Any]) -> str:
+    """A short digest of a back-end's options (JSON values; others by their ``repr``).
+
+    Parameters
+    ----------
+    options : dict
+        The options.
+    """
+    text = json.dumps(options, sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest()[:12]
 
 
 class Checkpoint:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from robustrel.errors import AnalysisError, RobustrelError
-from robustrel.execution.checkpoints import Checkpoint
+from robustrel.execution.checkpoints import Checkpoint, options_digest
 from robustrel.execution.executors import Executor, SerialExecutor
 from robustrel.reliability.backend import Backend
 from robustrel.reliability.nesting import check_nesting
@@ -111,18 +111,33 @@ def _run_case(shared: tuple[Mapping[tuple[str, str], ReliabilityProblem], Mappin
 
 def _sweep(problems: Mapping[tuple[str, str], ReliabilityProblem],
            backends: Mapping[str, Backend], seed: int, executor: Executor,
-           steps: list[tuple[tuple[str, str], str]]) -> Iterator[RunRow]:
-    """The analyses as tasks on ``executor``; rows in the file's order as they can be."""
-    waiting: dict[int, RunRow] = {}
-    following = 0
+           steps: list[tuple[tuple[str, str], str]]) -> Iterator[tuple[int, RunRow]]:
+    """The analyses as tasks on ``executor``: (position in ``steps``, row), as they finish."""
     for position, got in executor.map_unordered(_run_case, (problems, backends, seed), steps):
         case, name = steps[position]
         result = None if got["result"] is None else ReliabilityResult.from_json(got["result"])
-        waiting[position] = RunRow(*case, name, result, error=got["error"],
-                                   wall_s=got["wall_s"])
-        while following in waiting:
-            yield waiting.pop(following)
-            following += 1
+        yield position, RunRow(*case, name, result, error=got["error"], wall_s=got["wall_s"])
+
+
+def _section(step: tuple[tuple[str, str], str], backend: Backend) -> str:
+    """An analysis' name in a checkpoint: its case, back-end and options."""
+    (controller, limit_state), name = step
+    digest = options_digest({k: jsonable(v) for k, v in backend.get_options().items()})
+    return f"analysis/{controller}/{limit_state}/{name}/{digest}"
+
+
+def _restored(checkpoint: Checkpoint | None, steps: list[tuple[tuple[str, str], str]],
+              backends: Mapping[str, Backend]) -> dict[int, RunRow]:
+    """The analyses a checkpoint holds whole, by position."""
+    rows = {}
+    for i, step in enumerate(steps):
+        found = {} if checkpoint is None else checkpoint.chunks(
+            _section(step, backends[step[1]]), [1])
+        if 0 in found:
+            got = found[0][0]
+            rows[i] = RunRow(*step[0], step[1], ReliabilityResult.from_json(got["result"]),
+                             wall_s=got["wall_s"])
+    return rows
 
 
 def iter_run(problems: Mapping[tuple[str, str], ReliabilityProblem],
@@ -144,7 +159,9 @@ def iter_run(problems: Mapping[tuple[str, str], ReliabilityProblem],
         Where the analyses run, each a task (serial by default); the rows are those of a
         serial run, in the same order.
     checkpoint : Checkpoint, optional
-        Where the analyses' finished sampling chunks are written (serial runs).
+        Where every analysis that finishes without an error is written whole, and, in a
+        serial run, the sampling chunks of the one running; the analyses it holds are not
+        run again.
 
     Yields
     ------
@@ -152,16 +169,29 @@ def iter_run(problems: Mapping[tuple[str, str], ReliabilityProblem],
         One per (controller, limit state, back-end), in the file's order.
     """
     steps = [(case, name) for case in problems for name in backends]
+    ready = _restored(checkpoint, steps, backends)
+    todo = [i for i in range(len(steps)) if i not in ready]
+    if executor is not None and not isinstance(executor, SerialExecutor):
+        finished = ((todo[k], row) for k, row in _sweep(problems, backends, seed, executor,
+                                                        [steps[i] for i in todo]))
+    else:
+        finished = ((i, _analyze(problems[steps[i][0]], *steps[i], backends[steps[i][1]], seed,
+                                 checkpoint)) for i in todo)
+    following = 0
     with progress(len(steps), "robustrel run", unit="analysis") as bar:
-        if executor is not None and not isinstance(executor, SerialExecutor):
-            for row in _sweep(problems, backends, seed, executor, steps):
-                yield row
-                bar.update(1)
-            return
-        for case, name in steps:
-            bar.describe(f"{case[1]} / {case[0]} / {name}")  # escaped by the bar
-            yield _analyze(problems[case], case, name, backends[name], seed, checkpoint)
+        while following < len(steps):
+            if following not in ready:
+                i, row = next(finished)
+                ready[i] = row
+                if checkpoint is not None and row.result is not None and not row.error:
+                    checkpoint.write(_section(steps[i], backends[steps[i][1]]), 0, 1, (
+                        {"result": row.result.to_json(), "wall_s": row.wall_s}, 0, 0))
+                continue
+            row = ready.pop(following)
+            bar.describe(f"{row.limit_state} / {row.controller} / {row.backend}")  # escaped
+            yield row
             bar.update(1)
+            following += 1
 
 
 def _number(v: float, fmt: str) -> str:

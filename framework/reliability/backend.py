@@ -11,9 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
 import inspect
-import json
 import math
 import os
 import time
@@ -24,7 +22,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from robustrel.errors import AnalysisError, CapabilityError, ModelError, ResultError, RobustrelError
-from robustrel.execution.checkpoints import Checkpoint, fingerprint
+from robustrel.execution.checkpoints import Checkpoint, fingerprint, options_digest
 from robustrel.execution.chunks import recording
 from robustrel.execution.executors import Executor, using
 from robustrel.reliability.options import check_option_names, validate_options
@@ -197,9 +195,7 @@ class Backend(ABC):
         print_ = fingerprint(problem)
         if not isinstance(checkpoint, Checkpoint):
             checkpoint = Checkpoint(checkpoint, {"seed": seed, "problem": print_})
-        options = json.dumps({k: _plain(v) for k, v in self.get_options().items()},
-                             sort_keys=True, default=repr)
-        digest = hashlib.sha256(options.encode()).hexdigest()[:12]
+        digest = options_digest({k: _plain(v) for k, v in self.get_options().items()})
         return checkpoint, f"{print_}/{self.name}/{digest}"
 
     def _checked(self, result: ReliabilityResult, problem: ReliabilityProblem,
