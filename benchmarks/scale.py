@@ -35,8 +35,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from throughput import building_loop, building_space, critical_gain  # noqa: E402
 
-#: Crude MCS budget of the Dask measurement: 24 chunks of 2,000 points, all used.
-MCS = {"max_samples": 48_000, "batch_size": 2_000, "target_cov": 1e-6}
+#: Crude MCS budget of the Dask measurement: 24 chunks of 2,000 points, all used (a fixed
+#: budget: no early stop).
+MCS = {"max_samples": 48_000, "batch_size": 2_000, "target_cov": 1e-6, "stop_early": False}
 
 
 def _wall(fn: Any) -> tuple[float, Any]:
